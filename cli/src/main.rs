@@ -1,0 +1,41 @@
+//! `trocar`: humanoid base placement and tool-mount planning for laparoscopic surgery.
+//!
+//! Every subcommand is a thin adapter over `trocar-core`. Errors print one line and exit with 2.
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+mod util;
+
+#[derive(Parser)]
+#[command(name = "trocar", version, about = "Humanoid base placement and tool-mount planning for laparoscopic surgery")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Robot model information.
+    #[command(subcommand)]
+    Robot(cmd::kin::RobotCmd),
+    /// Forward kinematics of one arm: end-effector pose in the base frame.
+    Fk(cmd::kin::FkArgs),
+    /// Inverse kinematics of one arm.
+    Ik(cmd::kin::IkArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Robot(c) => cmd::kin::robot(c),
+        Command::Fk(a) => cmd::kin::fk(a),
+        Command::Ik(a) => cmd::kin::ik(a),
+    };
+    if let Err(e) = result {
+        // One line: the chain of causes joined.
+        let msg = format!("{e:#}").replace('\n', " ");
+        eprintln!("trocar: error: {msg}");
+        std::process::exit(2);
+    }
+}

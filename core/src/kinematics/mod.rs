@@ -1,0 +1,15 @@
+//! Arm kinematics: chains, forward kinematics, Jacobians, inverse kinematics, self-collision.
+//!
+//! Model/scratch split: [`ArmChain`] is immutable and shared; [`ArmScratch`] is per thread.
+
+mod chain;
+mod collision;
+mod fk;
+pub mod ik;
+mod jacobian;
+
+pub use chain::{ArmChain, Frame};
+pub use collision::{CollisionScratch, SelfCollision};
+pub use fk::{fk, fk_all, fk_sincos, ArmScratch};
+pub use ik::{ik, IkOptions, IkOutcome, IkSolution, IkTarget};
+pub use jacobian::jacobian;

@@ -1,0 +1,272 @@
+//! The immutable robot model: configuration, checked URDF tree, arm chains and collision shapes.
+
+use super::urdf::UrdfTree;
+use super::{RobotConfig, RobotError, Side};
+use crate::geometry::iso_xyz_rpy;
+use crate::kinematics::ArmChain;
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use parry3d_f64::shape::SharedShape;
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// Environment variable naming the directory that holds `robots/<name>/robot.yaml`.
+pub const ROBOTS_DIR_ENV: &str = "TROCAR_ROBOTS_DIR";
+
+/// One collision primitive of a link, in the link frame.
+#[derive(Clone)]
+pub struct CollisionShape {
+    pub link: usize,
+    pub shape: SharedShape,
+    pub link_from_shape: Isometry3<f64>,
+    /// Bounding sphere in the link frame (broad phase).
+    pub bound_center: Point3<f64>,
+    pub bound_radius: f64,
+}
+
+impl std::fmt::Debug for CollisionShape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CollisionShape")
+            .field("link", &self.link)
+            .field("shape", &self.shape.shape_type())
+            .field("bound_radius", &self.bound_radius)
+            .finish()
+    }
+}
+
+/// An immutable humanoid model. `Send + Sync`; share it with `Arc`.
+#[derive(Debug)]
+pub struct Robot {
+    pub config: RobotConfig,
+    pub tree: UrdfTree,
+    pub base_link: usize,
+    /// SHA-256 (hex) of the URDF text and the robot.yaml text.
+    pub model_hash: String,
+    pub shapes: Vec<CollisionShape>,
+    /// Mesh files referenced by collision elements that were not found (their links lose that geometry).
+    pub missing_meshes: Vec<String>,
+    arms: [Arc<ArmChain>; 2],
+}
+
+impl Robot {
+    /// Load `robot.yaml` (and the URDF it names, and collision meshes found next to it).
+    pub fn load(yaml_path: &Path) -> Result<Robot, RobotError> {
+        let read = |p: &Path| {
+            std::fs::read_to_string(p).map_err(|source| RobotError::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+        };
+        let yaml = read(yaml_path)?;
+        let config = RobotConfig::from_yaml(&yaml, yaml_path)?;
+        let dir = yaml_path.parent().unwrap_or(Path::new("."));
+        let urdf_path = dir.join(&config.urdf);
+        let urdf = read(&urdf_path)?;
+        let urdf_dir = urdf_path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        Robot::from_parts(config, &yaml, &urdf, &|uri| resolve_mesh(&urdf_dir, uri))
+    }
+
+    /// Build from texts; `mesh` resolves a collision mesh URI to a file path (None: not available).
+    pub fn from_parts(
+        config: RobotConfig,
+        yaml_text: &str,
+        urdf_text: &str,
+        mesh: &dyn Fn(&str) -> Option<PathBuf>,
+    ) -> Result<Robot, RobotError> {
+        let tree = UrdfTree::from_xml(urdf_text)?;
+        let base_link = tree.link(&config.base_frame)?;
+        for j in config.locked_joints.keys() {
+            if !tree.joint_index.contains_key(j) {
+                return Err(RobotError::UnknownJoint(j.clone()));
+            }
+        }
+        for pair in &config.allowed_collisions {
+            for l in pair {
+                tree.link(l)?;
+            }
+        }
+        let mut h = Sha256::new();
+        h.update(urdf_text.as_bytes());
+        h.update([0u8]);
+        h.update(yaml_text.as_bytes());
+        let model_hash = format!("{:x}", h.finalize());
+        let (shapes, missing_meshes) = collision_shapes(&tree, mesh)?;
+        let left = ArmChain::new(&tree, &config, Side::Left)?;
+        let right = ArmChain::new(&tree, &config, Side::Right)?;
+        Ok(Robot {
+            config,
+            tree,
+            base_link,
+            model_hash,
+            shapes,
+            missing_meshes,
+            arms: [Arc::new(left), Arc::new(right)],
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.config.name
+    }
+
+    pub fn arm(&self, side: Side) -> &Arc<ArmChain> {
+        &self.arms[side.index()]
+    }
+
+    /// Value of a non-arm joint (locked) or 0.
+    pub fn locked_value(&self, joint: &str) -> f64 {
+        self.config.locked_joints.get(joint).copied().unwrap_or(0.0)
+    }
+
+    /// Whether two links may touch (listed in `allowed_collisions`, or the same link).
+    pub fn allowed_pair(&self, a: usize, b: usize) -> bool {
+        if a == b {
+            return true;
+        }
+        let (na, nb) = (&self.tree.link_names[a], &self.tree.link_names[b]);
+        self.config
+            .allowed_collisions
+            .iter()
+            .any(|[x, y]| (x == na && y == nb) || (x == nb && y == na))
+    }
+}
+
+/// Find `robots/<name>/robot.yaml` or accept a path to a robot.yaml (or a directory holding one).
+///
+/// The robots directory is `$TROCAR_ROBOTS_DIR`, else the project's `robots/` directory.
+pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
+    let p = Path::new(name_or_path);
+    if p.is_file() {
+        return Ok(p.to_path_buf());
+    }
+    if p.is_dir() && p.join("robot.yaml").is_file() {
+        return Ok(p.join("robot.yaml"));
+    }
+    let dir = robots_dir();
+    let candidate = dir.join(name_or_path).join("robot.yaml");
+    if !name_or_path.contains('/') && candidate.is_file() {
+        return Ok(candidate);
+    }
+    let mut known: Vec<String> = std::fs::read_dir(&dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .filter(|e| e.path().join("robot.yaml").is_file())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    known.sort();
+    Err(RobotError::UnknownRobot {
+        name: name_or_path.to_string(),
+        known: if known.is_empty() {
+            format!("none in {}", dir.display())
+        } else {
+            known.join(", ")
+        },
+    })
+}
+
+/// The robots directory (see [`resolve_robot`]).
+pub fn robots_dir() -> PathBuf {
+    std::env::var_os(ROBOTS_DIR_ENV)
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots"))
+}
+
+/// Resolve `package://pkg/rel` (searching ancestors of the URDF's directory for `pkg`), `file://`,
+/// absolute and URDF-relative paths. None when the file does not exist.
+fn resolve_mesh(urdf_dir: &Path, uri: &str) -> Option<PathBuf> {
+    let candidates: Vec<PathBuf> = if let Some(rest) = uri.strip_prefix("package://") {
+        let (pkg, rel) = rest.split_once('/')?;
+        let mut c = Vec::new();
+        for anc in urdf_dir.ancestors() {
+            if anc.file_name().is_some_and(|n| n == pkg) {
+                c.push(anc.join(rel));
+            }
+            c.push(anc.join(pkg).join(rel));
+        }
+        c
+    } else if let Some(rest) = uri.strip_prefix("file://") {
+        vec![PathBuf::from(rest)]
+    } else {
+        vec![urdf_dir.join(uri)]
+    };
+    candidates.into_iter().find(|p| p.is_file())
+}
+
+fn collision_shapes(
+    tree: &UrdfTree,
+    mesh: &dyn Fn(&str) -> Option<PathBuf>,
+) -> Result<(Vec<CollisionShape>, Vec<String>), RobotError> {
+    let mut shapes = Vec::new();
+    let mut missing = Vec::new();
+    for (li, link) in tree.robot.links.iter().enumerate() {
+        for c in &link.collision {
+            let origin = iso_xyz_rpy(*c.origin.xyz, *c.origin.rpy);
+            // URDF cylinders and capsules run along z; parry's along y.
+            let z_to_y = Isometry3::from_parts(
+                Default::default(),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            );
+            let (shape, frame) = match &c.geometry {
+                urdf_rs::Geometry::Box { size } => (
+                    SharedShape::cuboid(size[0] / 2.0, size[1] / 2.0, size[2] / 2.0),
+                    origin,
+                ),
+                urdf_rs::Geometry::Sphere { radius } => (SharedShape::ball(*radius), origin),
+                urdf_rs::Geometry::Cylinder { radius, length } => {
+                    (SharedShape::cylinder(length / 2.0, *radius), origin * z_to_y)
+                }
+                urdf_rs::Geometry::Capsule { radius, length } => {
+                    (SharedShape::capsule_y(length / 2.0, *radius), origin * z_to_y)
+                }
+                urdf_rs::Geometry::Mesh { filename, scale } => {
+                    let Some(path) = mesh(filename) else {
+                        missing.push(filename.clone());
+                        continue;
+                    };
+                    let s = scale.map(|s| *s).unwrap_or([1.0; 3]);
+                    let hull = load_stl_hull(&path, s).map_err(|message| RobotError::Mesh {
+                        link: link.name.clone(),
+                        path: path.display().to_string(),
+                        message,
+                    })?;
+                    (hull, origin)
+                }
+            };
+            let aabb = shape.compute_local_aabb();
+            let (mins, maxs) = (aabb.mins, aabb.maxs);
+            let lc = Vector3::new(
+                (mins.x + maxs.x) / 2.0,
+                (mins.y + maxs.y) / 2.0,
+                (mins.z + maxs.z) / 2.0,
+            );
+            let half = Vector3::new(maxs.x - mins.x, maxs.y - mins.y, maxs.z - mins.z) / 2.0;
+            shapes.push(CollisionShape {
+                link: li,
+                shape,
+                link_from_shape: frame,
+                bound_center: frame * Point3::from(lc),
+                bound_radius: half.norm(),
+            });
+        }
+    }
+    Ok((shapes, missing))
+}
+
+/// Convex hull of an STL file's vertices, scaled.
+fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
+    let mut f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let mesh = stl_io::read_stl(&mut f).map_err(|e| e.to_string())?;
+    let pts: Vec<parry3d_f64::math::Vector> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            parry3d_f64::math::Vector::new(
+                v[0] as f64 * scale[0],
+                v[1] as f64 * scale[1],
+                v[2] as f64 * scale[2],
+            )
+        })
+        .collect();
+    SharedShape::convex_hull(&pts).ok_or_else(|| "degenerate mesh (no convex hull)".to_string())
+}

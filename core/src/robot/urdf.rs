@@ -1,0 +1,250 @@
+//! URDF parsing (urdf-rs) with the quirks of real files tolerated, and the checked kinematic tree.
+
+use super::RobotError;
+use crate::geometry::iso_xyz_rpy;
+use nalgebra::{Isometry3, Unit, Vector3};
+use std::collections::HashMap;
+
+/// Give every `<material>` element without a `name` attribute a unique one.
+///
+/// Unitree's H1-2 description has such materials inside `<visual>`; urdfdom and urdf-rs reject them,
+/// although they carry only a colour. The name is irrelevant to kinematics and collision.
+///
+/// ```
+/// let s = trocar::robot::sanitize_urdf(r#"<robot name="r"><material><color rgba="1 1 1 1"/></material></robot>"#);
+/// assert!(s.contains(r#"<material name="trocar_unnamed_material_0">"#));
+/// ```
+pub fn sanitize_urdf(xml: &str) -> String {
+    let mut out = String::with_capacity(xml.len() + 64);
+    let mut rest = xml;
+    let mut n = 0;
+    while let Some(pos) = rest.find("<material") {
+        let (head, tail) = rest.split_at(pos);
+        out.push_str(head);
+        let after = &tail["<material".len()..];
+        // Only the element itself (not e.g. `<materials>`): next char must end the tag name.
+        let is_elem = after.starts_with(|c: char| c == '>' || c == '/' || c.is_whitespace());
+        let tag_end = after.find('>').unwrap_or(after.len());
+        let has_name = after[..tag_end].contains("name=");
+        out.push_str("<material");
+        if is_elem && !has_name {
+            out.push_str(&format!(" name=\"trocar_unnamed_material_{n}\""));
+            n += 1;
+        }
+        rest = after;
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Parse URDF text into urdf-rs types, tolerating unnamed materials.
+pub fn parse_urdf(xml: &str) -> Result<urdf_rs::Robot, RobotError> {
+    urdf_rs::read_from_string(&sanitize_urdf(xml)).map_err(|e| RobotError::UrdfSyntax(e.to_string()))
+}
+
+/// Kind of a tree joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    Revolute,
+    Prismatic,
+    Fixed,
+}
+
+/// A joint of the checked tree.
+#[derive(Debug, Clone)]
+pub struct TreeJoint {
+    pub name: String,
+    pub kind: JointKind,
+    pub parent: usize,
+    pub child: usize,
+    pub parent_from_joint: Isometry3<f64>,
+    pub axis: Unit<Vector3<f64>>,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+/// A URDF checked to be a tree of supported joints: links by index, each with at most one parent joint.
+#[derive(Debug, Clone)]
+pub struct UrdfTree {
+    pub robot: urdf_rs::Robot,
+    pub link_names: Vec<String>,
+    pub link_index: HashMap<String, usize>,
+    pub joints: Vec<TreeJoint>,
+    pub joint_index: HashMap<String, usize>,
+    /// For each link, the index of its parent joint (None for the root).
+    pub parent_joint: Vec<Option<usize>>,
+}
+
+impl UrdfTree {
+    /// Parse and check: every joint references existing links, no link has two parents, no cycles,
+    /// only revolute/continuous/prismatic/fixed joints, finite origins and non-zero axes.
+    pub fn from_xml(xml: &str) -> Result<Self, RobotError> {
+        Self::from_robot(parse_urdf(xml)?)
+    }
+
+    pub fn from_robot(robot: urdf_rs::Robot) -> Result<Self, RobotError> {
+        let link_names: Vec<String> = robot.links.iter().map(|l| l.name.clone()).collect();
+        let mut link_index = HashMap::new();
+        for (i, n) in link_names.iter().enumerate() {
+            if link_index.insert(n.clone(), i).is_some() {
+                return Err(RobotError::UrdfSyntax(format!("link '{n}' is defined twice")));
+            }
+        }
+        let mut joints = Vec::with_capacity(robot.joints.len());
+        let mut joint_index = HashMap::new();
+        let mut parent_joint: Vec<Option<usize>> = vec![None; link_names.len()];
+        for j in &robot.joints {
+            let find = |link: &str| {
+                link_index.get(link).copied().ok_or_else(|| RobotError::MissingLink {
+                    joint: j.name.clone(),
+                    link: link.to_string(),
+                })
+            };
+            let parent = find(&j.parent.link)?;
+            let child = find(&j.child.link)?;
+            let kind = match j.joint_type {
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+                urdf_rs::JointType::Fixed => JointKind::Fixed,
+                ref other => {
+                    return Err(RobotError::UnsupportedJoint {
+                        joint: j.name.clone(),
+                        kind: format!("{other:?}").to_lowercase(),
+                    })
+                }
+            };
+            let xyz = *j.origin.xyz;
+            let rpy = *j.origin.rpy;
+            let axis = Vector3::from(*j.axis.xyz);
+            let bad = |message: &str| RobotError::BadJoint {
+                joint: j.name.clone(),
+                message: message.to_string(),
+            };
+            if !xyz.iter().chain(rpy.iter()).all(|v| v.is_finite()) {
+                return Err(bad("origin has a non-finite number"));
+            }
+            if kind != JointKind::Fixed && !(axis.norm() > 1e-9 && axis.iter().all(|v| v.is_finite())) {
+                return Err(bad("axis is zero or not finite"));
+            }
+            let (lower, upper) = match j.joint_type {
+                urdf_rs::JointType::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
+                _ => (j.limit.lower, j.limit.upper),
+            };
+            if kind != JointKind::Fixed && !(lower.is_finite() && upper.is_finite() && lower <= upper) {
+                return Err(bad(&format!("limits [{lower}, {upper}] are not an interval")));
+            }
+            let ji = joints.len();
+            if let Some(prev) = parent_joint[child] {
+                return Err(RobotError::MultipleParents {
+                    link: j.child.link.clone(),
+                    first: robot.joints[prev].name.clone(),
+                    second: j.name.clone(),
+                });
+            }
+            parent_joint[child] = Some(ji);
+            if joint_index.insert(j.name.clone(), ji).is_some() {
+                return Err(bad("joint is defined twice"));
+            }
+            joints.push(TreeJoint {
+                name: j.name.clone(),
+                kind,
+                parent,
+                child,
+                parent_from_joint: iso_xyz_rpy(xyz, rpy),
+                axis: Unit::new_normalize(if kind == JointKind::Fixed { Vector3::z() } else { axis }),
+                lower,
+                upper,
+            });
+        }
+        let tree = UrdfTree {
+            robot,
+            link_names,
+            link_index,
+            joints,
+            joint_index,
+            parent_joint,
+        };
+        // Cycle check: walking up from every link must end at a root within |links| steps.
+        for start in 0..tree.link_names.len() {
+            let mut link = start;
+            let mut steps = 0;
+            while let Some(j) = tree.parent_joint[link] {
+                link = tree.joints[j].parent;
+                steps += 1;
+                if steps > tree.link_names.len() {
+                    return Err(RobotError::Cycle(tree.link_names[start].clone()));
+                }
+            }
+        }
+        Ok(tree)
+    }
+
+    pub fn link(&self, name: &str) -> Result<usize, RobotError> {
+        self.link_index
+            .get(name)
+            .copied()
+            .ok_or_else(|| RobotError::UnknownLink(name.to_string()))
+    }
+
+    /// Joints from `base` down to `tip`, in order (root side first).
+    pub fn path(&self, base: usize, tip: usize) -> Result<Vec<usize>, RobotError> {
+        let mut path = Vec::new();
+        let mut link = tip;
+        while link != base {
+            match self.parent_joint[link] {
+                Some(j) => {
+                    path.push(j);
+                    link = self.joints[j].parent;
+                }
+                None => {
+                    return Err(RobotError::NotDescendant {
+                        base: self.link_names[base].clone(),
+                        tip: self.link_names[tip].clone(),
+                    })
+                }
+            }
+        }
+        path.reverse();
+        Ok(path)
+    }
+
+    /// Pose of every link in the frame of `base`, with joint values from `value(joint)`;
+    /// links that are not descendants of `base` get `None`.
+    pub fn link_poses(&self, base: usize, value: impl Fn(&TreeJoint) -> f64) -> Vec<Option<Isometry3<f64>>> {
+        let mut poses: Vec<Option<Isometry3<f64>>> = vec![None; self.link_names.len()];
+        poses[base] = Some(Isometry3::identity());
+        // Resolve lazily by walking up; memoised.
+        for l in 0..self.link_names.len() {
+            self.resolve(l, base, &value, &mut poses);
+        }
+        poses
+    }
+
+    fn resolve(
+        &self,
+        l: usize,
+        base: usize,
+        value: &impl Fn(&TreeJoint) -> f64,
+        poses: &mut Vec<Option<Isometry3<f64>>>,
+    ) -> Option<Isometry3<f64>> {
+        if let Some(p) = poses[l] {
+            return Some(p);
+        }
+        let j = &self.joints[self.parent_joint[l]?];
+        let parent = self.resolve(j.parent, base, value, poses)?;
+        let p = parent * j.parent_from_joint * j.motion(value(j));
+        poses[l] = Some(p);
+        Some(p)
+    }
+}
+
+impl TreeJoint {
+    /// The joint's own motion at value `q` (identity for fixed joints).
+    pub fn motion(&self, q: f64) -> Isometry3<f64> {
+        match self.kind {
+            JointKind::Fixed => Isometry3::identity(),
+            JointKind::Revolute => Isometry3::rotation(self.axis.into_inner() * q),
+            JointKind::Prismatic => Isometry3::translation(self.axis.x * q, self.axis.y * q, self.axis.z * q),
+        }
+    }
+}
