@@ -1,0 +1,3 @@
+# All capability maps a capability-map server has loaded (published latched, transient-local).
+
+CapabilityMapMetadata[] maps

@@ -1,0 +1,67 @@
+"""Fixtures for trocar's ROS 2 interop tests. Run through tests/ros/run.sh, which prepares the
+Python ROS environment (tests/ros/setup_env.sh) and builds the Rust peers first."""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+try:
+    import rclpy  # noqa: F401
+except ImportError as e:  # pragma: no cover - environment problem, reported clearly
+    raise pytest.UsageError(
+        f"rclpy is not importable ({e}); run tests/ros/run.sh, or source tests/ros/env.sh "
+        "after tests/ros/setup_env.sh"
+    ) from e
+
+
+def _pick_domain_id() -> int:
+    # A random domain per test run (0-101 are the ids Linux port ranges allow; skip 0, the
+    # default, where other ROS processes on the machine live). TROCAR_ROS_DOMAIN_ID pins it.
+    pinned = os.environ.get("TROCAR_ROS_DOMAIN_ID")
+    if pinned:
+        return int(pinned)
+    return random.SystemRandom().randint(1, 101)
+
+
+DOMAIN_ID = _pick_domain_id()
+# Inherited by the Rust peers and read by rclpy.
+os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DISTRO", "jazzy")
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+
+
+def pytest_report_header(config):
+    return f"ROS_DOMAIN_ID={DOMAIN_ID} ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+
+
+@pytest.fixture(scope="session")
+def domain_id() -> int:
+    return DOMAIN_ID
+
+
+@pytest.fixture(scope="module")
+def ros_node(domain_id, request):
+    """An rclpy context + node + single-threaded executor on the test domain."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    name = "trocar_test_" + request.module.__name__.rsplit(".", 1)[-1].replace("test_", "")
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown(timeout_sec=2)
+        node.destroy_node()
+        rclpy.shutdown(context=context)

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Runs trocar's ROS 2 interop tests: prepares (or reuses) the cached Python ROS 2 Jazzy env,
+# builds the Rust peers in release mode, runs pytest on tests/ros/.
+# Extra arguments go to pytest (e.g. tests/ros/run.sh -k action -v).
+# Exit code: pytest's, except that "no tests collected" (5) is a failure (1).
+set -euo pipefail
+HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+REPO=$(cd "$HERE/../.." && pwd)
+
+t0=$SECONDS
+EXPORTS=$("$HERE/setup_env.sh")
+eval "$EXPORTS"
+echo "[ros tests] environment ready in $((SECONDS - t0)) s (venv $TROCAR_ROS_VENV)" >&2
+
+t0=$SECONDS
+(cd "$REPO" && cargo build --release -p trocar-msgs --examples)
+echo "[ros tests] Rust peers built in $((SECONDS - t0)) s" >&2
+
+cd "$HERE"
+set +e
+timeout -k 10 1200 "$TROCAR_ROS_PYTHON" -m pytest "$@"
+rc=$?
+set -e
+if [ "$rc" -eq 5 ]; then
+  echo "[ros tests] pytest collected no tests: treating as failure" >&2
+  exit 1
+fi
+exit "$rc"

@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <!-- Test-only stand-in for tf2_msgs (not in the ROS wheel set): just msg/TFMessage, same definition
+       and type name as the real package, so rclpy can decode /tf and /tf_static in the interop tests. -->
+  <name>tf2_msgs</name>
+  <version>0.36.0</version>
+  <description>Minimal tf2_msgs (TFMessage only) for trocar's ROS interop tests.</description>
+  <maintainer email="trocar-maintainers@example.com">trocar maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <depend>geometry_msgs</depend>
+  <exec_depend>rosidl_default_runtime</exec_depend>
+  <member_of_group>rosidl_interface_packages</member_of_group>
+
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
