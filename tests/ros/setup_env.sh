@@ -57,6 +57,10 @@ VENV_KEY=$( (cat "$HERE/requirements.txt"; echo "$PYVER") | sha256sum | cut -c1-
 if [ "$(cat "$VENV/.trocar-venv-key" 2>/dev/null)" != "$VENV_KEY" ]; then
   log "creating venv $VENV (key $VENV_KEY) with $PY ($PYVER)"
   t0=$SECONDS
+  if [ -e "$VENV" ] && [ ! -f "$VENV/pyvenv.cfg" ] && [ -n "$(ls -A "$VENV")" ]; then
+    log "$VENV exists and is not a venv: refusing to replace it (set TROCAR_ROS_VENV elsewhere)"
+    exit 1
+  fi
   rm -rf "$VENV"
   "$PY" -m venv "$VENV"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$HERE/requirements.txt" >&2

@@ -246,6 +246,19 @@ fn feedbacks() -> [PlanPlacementFeedback; 2] {
     ]
 }
 
+/// The action's feedback topic (ROS name) as rclpy's ActionClient subscribes to it.
+const FEEDBACK_TOPIC: &str = "/trocar_interop/plan_placement/_action/feedback";
+
+/// Resolves after `d` (a thread per timer: this peer needs only a few).
+fn timer(d: Duration) -> futures::channel::oneshot::Receiver<()> {
+    let (tx, rx) = futures::channel::oneshot::channel();
+    std::thread::spawn(move || {
+        std::thread::sleep(d);
+        let _ = tx.send(());
+    });
+    rx
+}
+
 fn parse_timeout() -> Result<Duration, BoxError> {
     let mut args = std::env::args().skip(1);
     let mut timeout = Duration::from_secs(120);
@@ -402,6 +415,18 @@ fn main() -> Result<(), BoxError> {
                     .start_executing_goal(accepted)
                     .await
                     .map_err(|e| dbg(&e))?;
+                // Feedback is volatile: wait (bounded) until the client's feedback reader is
+                // discovered, or it may miss feedback published right after the goal arrives.
+                let matched = futures::select! {
+                    _ = node.wait_for_subscription(FEEDBACK_TOPIC).fuse() => true,
+                    _ = timer(Duration::from_secs(5)).fuse() => false,
+                };
+                if !matched {
+                    emit(
+                        "warning",
+                        serde_json::json!({ "what": "no feedback subscriber after 5 s" }),
+                    );
+                }
                 for fb in feedbacks() {
                     action_server
                         .publish_feedback(executing.clone(), fb.clone())
@@ -409,6 +434,9 @@ fn main() -> Result<(), BoxError> {
                         .map_err(|e| dbg(&e))?;
                     emit("feedback", serde_json::json!({ "feedback": fb }));
                 }
+                // rclpy's ActionClient drops feedback that arrives after its goal's result, and
+                // feedback and result travel on different DDS topics: give feedback a head start.
+                let _ = timer(Duration::from_millis(1000)).await;
                 let result = plan_result(&goal);
                 emit("result", serde_json::json!({ "result": result }));
                 action_server
