@@ -67,6 +67,23 @@ pub fn fk_sincos(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64], sc: &[(f64
     ee
 }
 
+/// Incremental FK for samplers that vary joints depth-first: sets `scratch.frames[i]` from
+/// `scratch.frames[i - 1]` (identity for `i = 0`) and joint `i` at value `q` with `(s, c)` =
+/// (sin q, cos q) (ignored for prismatic joints). Frames below `i` must be current.
+#[inline]
+pub fn fk_joint(arm: &ArmChain, scratch: &mut ArmScratch, i: usize, q: f64, s: f64, c: f64) {
+    let f = seg_frame(&arm.segs[i], q, s, c);
+    scratch.frames[i] = if i == 0 { f } else { scratch.frames[i - 1].mul(&f) };
+}
+
+/// Completes [`fk_joint`]: base_from_ee from the last joint frame (also stored in `scratch`).
+#[inline]
+pub fn fk_finish(arm: &ArmChain, scratch: &mut ArmScratch) -> Frame {
+    let ee = scratch.frames[arm.dof() - 1].mul(&arm.last_to_ee);
+    scratch.base_from_ee = ee;
+    ee
+}
+
 /// FK of every joint frame and the end-effector; returns base_from_ee.
 ///
 /// ```
@@ -84,7 +101,7 @@ pub fn fk_all(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64]) -> Frame {
     debug_assert_eq!(q.len(), arm.dof());
     let mut t = Frame::IDENTITY;
     for (i, seg) in arm.segs.iter().enumerate() {
-        let (s, c) = if seg.prismatic { (0.0, 1.0) } else { q[i].sin_cos() };
+        let (s, c) = if seg.prismatic { (0.0, 1.0) } else { super::trig::sin_cos(q[i]) };
         t = t.mul(&seg_frame(seg, q[i], s, c));
         scratch.frames[i] = t;
     }

@@ -43,7 +43,7 @@ impl Default for IkOptions {
     fn default() -> Self {
         IkOptions {
             max_solutions: 1,
-            max_attempts: 64,
+            max_attempts: 128,
             max_iterations: 80,
             position_tolerance: 1e-5,
             angle_tolerance: 1e-4,
@@ -91,6 +91,9 @@ impl IkScratch {
 }
 
 const MAX_DOF: usize = 12;
+/// Every this many iterations the cost must have dropped by STALL_RATIO, or the attempt restarts.
+const STALL_WINDOW: usize = 8;
+const STALL_RATIO: f64 = 0.25;
 
 /// Weighted residual e (6 entries; 3 used for position-only) and its errors (m, rad).
 #[inline]
@@ -187,7 +190,11 @@ pub fn ik(
     let mut out = IkOutcome::default();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(opts.seed);
     let w = opts.orientation_weight;
-    let rows = if matches!(target, IkTarget::Position(_)) { 3 } else { 6 };
+    let rows = if matches!(target, IkTarget::Position(_)) {
+        3
+    } else {
+        6
+    };
     let mut e = [0.0; 6];
     let mut e_try = [0.0; 6];
     let mut a = [0.0; MAX_DOF * MAX_DOF];
@@ -209,7 +216,15 @@ pub fn ik(
         let mut cost: f64 = e.iter().map(|v| v * v).sum();
         let mut lambda = 1e-3;
         let mut converged = false;
-        for _ in 0..opts.max_iterations {
+        let mut checkpoint = cost;
+        for it in 0..opts.max_iterations {
+            // Restart early when progress stalls (local minimum, limits): cheaper than grinding on.
+            if it > 0 && it % STALL_WINDOW == 0 {
+                if cost > STALL_RATIO * checkpoint {
+                    break;
+                }
+                checkpoint = cost;
+            }
             if ep < opts.position_tolerance && ea < opts.angle_tolerance {
                 converged = true;
                 break;

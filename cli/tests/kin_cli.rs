@@ -1,0 +1,249 @@
+//! The `robot info`, `fk` and `ik` JSON contracts and their bad-input behaviour (exit 2, one line).
+
+use serde_json::Value;
+use std::process::{Command, Output};
+
+fn trocar(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trocar"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn json(args: &[&str]) -> Value {
+    let out = trocar(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Exit code 2 with a single-line message containing `needle`.
+fn refused(args: &[&str], needle: &str) {
+    let out = trocar(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+}
+
+#[test]
+fn robot_info_lists_arms() {
+    let v = json(&["robot", "info", "--robot", "g1", "--json"]);
+    assert_eq!(v["base_frame"], "pelvis");
+    for side in ["left", "right"] {
+        let arm = &v["arms"][side];
+        assert_eq!(arm["joints"].as_array().unwrap().len(), 7);
+        assert_eq!(arm["limits"].as_array().unwrap().len(), 7);
+        assert!(arm["ee_frame"].as_str().unwrap().starts_with(side));
+    }
+    let v = json(&["robot", "info", "--robot", "h1", "--json"]);
+    assert_eq!(v["arms"]["left"]["dof"], 4);
+}
+
+#[test]
+fn fk_then_ik_round_trip_through_the_cli() {
+    let q = "0.2,0.3,-0.1,0.8,0.1,-0.2,0.3";
+    let v = json(&[
+        "fk", "--robot", "g1", "--arm", "left", "--joints", q, "--json",
+    ]);
+    assert_eq!(v["frame"], "pelvis");
+    assert!(v["collision"].is_boolean());
+    let p: Vec<f64> = v["position"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let o: Vec<f64> = v["quaternion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!((p.len(), o.len()), (3, 4));
+    let pose = format!(
+        "{},{},{},{},{},{},{}",
+        p[0], p[1], p[2], o[0], o[1], o[2], o[3]
+    );
+    let v = json(&[
+        "ik",
+        "--robot",
+        "g1",
+        "--arm",
+        "left",
+        "--pose",
+        &pose,
+        "--max-solutions",
+        "3",
+        "--json",
+    ]);
+    let sols = v["solutions"].as_array().unwrap();
+    assert!(!sols.is_empty());
+    for s in sols {
+        assert!(s["position_error"].as_f64().unwrap() < 1e-4);
+        assert!(s["angle_error"].as_f64().unwrap() < 1e-3);
+        assert!(s["collision"].is_boolean());
+        // Re-check by FK through the CLI.
+        let joints: Vec<String> = s["joints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        let w = json(&[
+            "fk",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--joints",
+            &joints.join(","),
+            "--json",
+        ]);
+        for k in 0..3 {
+            assert!((w["position"][k].as_f64().unwrap() - p[k]).abs() < 1e-4);
+        }
+    }
+}
+
+#[test]
+fn unreachable_is_an_empty_list_not_an_error() {
+    let v = json(&[
+        "ik",
+        "--robot",
+        "g1",
+        "--arm",
+        "right",
+        "--pose",
+        "3,0,0,0,0,0,1",
+        "--json",
+    ]);
+    assert_eq!(v["solutions"].as_array().unwrap().len(), 0);
+    let v = json(&[
+        "ik",
+        "--robot",
+        "h1",
+        "--arm",
+        "left",
+        "--pose",
+        "0.2,0.25,0.0,0,0,0,1",
+        "--position-only",
+        "--json",
+    ]);
+    assert!(v["solutions"].is_array());
+}
+
+#[test]
+fn quaternion_is_normalized_within_tolerance_and_refused_beyond() {
+    json(&[
+        "ik",
+        "--robot",
+        "g1",
+        "--arm",
+        "left",
+        "--pose",
+        "0.2,0.2,0.1,0,0,0,1.0000005",
+        "--json",
+    ]);
+    refused(
+        &[
+            "ik",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--pose",
+            "0.2,0.2,0.1,0,0,0,1.01",
+            "--json",
+        ],
+        "quaternion norm",
+    );
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line() {
+    refused(
+        &[
+            "fk", "--robot", "nosuch", "--arm", "left", "--joints", "0", "--json",
+        ],
+        "unknown robot 'nosuch'",
+    );
+    refused(
+        &[
+            "fk", "--robot", "g1", "--arm", "middle", "--joints", "0", "--json",
+        ],
+        "unknown arm 'middle'",
+    );
+    refused(
+        &[
+            "fk", "--robot", "g1", "--arm", "left", "--joints", "0,0,0", "--json",
+        ],
+        "has 7 joints, got 3",
+    );
+    refused(
+        &[
+            "fk",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--joints",
+            "0,0,0,NaN,0,0,0",
+            "--json",
+        ],
+        "not finite",
+    );
+    refused(
+        &[
+            "fk",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--joints",
+            "0,0,x,0,0,0,0",
+            "--json",
+        ],
+        "not a number",
+    );
+    refused(
+        &[
+            "ik",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--pose",
+            "0,0,0,0,0,1",
+            "--json",
+        ],
+        "7 numbers",
+    );
+    refused(
+        &[
+            "ik",
+            "--robot",
+            "g1",
+            "--arm",
+            "left",
+            "--pose",
+            "0,0,inf,0,0,0,1",
+            "--json",
+        ],
+        "not finite",
+    );
+}
+
+#[test]
+fn robot_can_be_a_path_to_a_robot_yaml() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/h1/robot.yaml");
+    let v = json(&["robot", "info", "--robot", path, "--json"]);
+    assert_eq!(v["name"], "h1");
+}

@@ -1,0 +1,118 @@
+//! Loader errors name the offending element; quirks of real files are tolerated.
+
+use std::path::Path;
+use trocar::robot::{RobotConfig, RobotError, UrdfTree};
+
+fn tree(xml: &str) -> Result<UrdfTree, RobotError> {
+    UrdfTree::from_xml(xml)
+}
+
+const LINKS: &str = r#"<link name="a"/><link name="b"/><link name="c"/>"#;
+
+fn joint(name: &str, kind: &str, parent: &str, child: &str) -> String {
+    format!(
+        r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>"#
+    )
+}
+
+#[test]
+fn malformed_xml_is_a_syntax_error() {
+    let e = tree("<robot name='x'><link name='a'></robot>").unwrap_err();
+    assert!(matches!(e, RobotError::UrdfSyntax(_)), "{e}");
+}
+
+#[test]
+fn missing_link_is_named() {
+    let xml = format!(
+        "<robot name='x'>{LINKS}{}</robot>",
+        joint("j1", "revolute", "a", "zz")
+    );
+    let e = tree(&xml).unwrap_err();
+    assert!(
+        e.to_string().contains("'j1'") && e.to_string().contains("'zz'"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unknown_joint_type_is_named() {
+    let xml = format!(
+        "<robot name='x'>{LINKS}{}</robot>",
+        joint("j1", "floating", "a", "b")
+    );
+    let e = tree(&xml).unwrap_err();
+    assert!(
+        matches!(e, RobotError::UnsupportedJoint { ref joint, .. } if joint == "j1"),
+        "{e}"
+    );
+}
+
+#[test]
+fn cycle_and_two_parents_are_refused() {
+    let xml = format!(
+        "<robot name='x'>{LINKS}{}{}</robot>",
+        joint("j1", "revolute", "a", "b"),
+        joint("j2", "revolute", "b", "a")
+    );
+    let e = tree(&xml).unwrap_err();
+    assert!(matches!(e, RobotError::Cycle(_)), "{e}");
+    let xml = format!(
+        "<robot name='x'>{LINKS}{}{}</robot>",
+        joint("j1", "revolute", "a", "c"),
+        joint("j2", "revolute", "b", "c")
+    );
+    let e = tree(&xml).unwrap_err();
+    assert!(
+        matches!(e, RobotError::MultipleParents { ref link, .. } if link == "c"),
+        "{e}"
+    );
+}
+
+#[test]
+fn unnamed_materials_are_tolerated() {
+    let xml = format!(
+        r#"<robot name='x'><link name="a"><visual><geometry><box size="1 1 1"/></geometry><material><color rgba="1 0 0 1"/></material></visual></link><link name="b"/>{}</robot>"#,
+        joint("j1", "prismatic", "a", "b")
+    );
+    let t = tree(&xml).unwrap();
+    assert_eq!(t.joints.len(), 1);
+}
+
+#[test]
+fn robot_yaml_errors_name_the_field() {
+    let base = "name: x\nurdf: x.urdf\nbase_frame: a\nstanding_base_height: 1.0\nfootprint: {length: 0.3, width: 0.4}\n";
+    let arm = |n: usize| {
+        format!(
+            "    tip_link: b\n    joints: [j1]\n    ee_frame: e\n    nominal: [{}]\n",
+            vec!["0"; n].join(",")
+        )
+    };
+    let ok = format!("{base}arms:\n  left:\n{}  right:\n{}", arm(1), arm(1));
+    RobotConfig::from_yaml(&ok, Path::new("r.yaml")).unwrap();
+    let e = RobotConfig::from_yaml(
+        &format!("{base}arms:\n  left:\n{}", arm(1)),
+        Path::new("r.yaml"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("arms.right is missing"), "{e}");
+    let e = RobotConfig::from_yaml(
+        &format!("{base}arms:\n  left:\n{}  right:\n{}", arm(2), arm(1)),
+        Path::new("r.yaml"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("arms.left.nominal"), "{e}");
+    let e = RobotConfig::from_yaml(
+        &ok.replace("standing_base_height: 1.0", "standing_base_height: .nan"),
+        Path::new("r.yaml"),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("standing_base_height"), "{e}");
+    let e = RobotConfig::from_yaml(&format!("{ok}bogus: 1\n"), Path::new("r.yaml")).unwrap_err();
+    assert!(e.to_string().contains("bogus"), "{e}");
+}
+
+#[test]
+fn unknown_robot_lists_the_known_ones() {
+    let e = trocar::robot::resolve_robot("no_such_robot").unwrap_err();
+    assert!(e.to_string().contains("no_such_robot"), "{e}");
+}
