@@ -9,8 +9,8 @@ base_frame: pelvis
 standing_base_height: 1.044
 crouch_range: [0.0, 0.0]
 # floor rectangle centred on B, covering every link mesh with legs at 0 and arms at nominal:
-# mesh extents x [-0.102, 0.239], y [-0.387, 0.387] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
-footprint: { length: 0.48, width: 0.78 }
+# mesh extents x [-0.102, 0.239], y [-0.358, 0.358] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
+footprint: { length: 0.48, width: 0.72 }
 locked_joints: {}
 arms:
   left:
@@ -19,14 +19,14 @@ arms:
     ee_frame: left_ee
     # far end of the forearm (left_elbow_link mesh): max x, centre of the last 10 mm section in y, z (PCA long axis [0.997, -0.025, -0.07]), rounded to mm
     ee_offset: { xyz: [0.27, 0.0, -0.018], rpy: [0.0, 0.0, 0.0] }
-    nominal: [0.0, 0.25, 0.0, 1.2]
+    nominal: [0.0, 0.2, 0.0, 1.2]
   right:
     tip_link: right_elbow_link
     joints: [right_shoulder_pitch_joint, right_shoulder_roll_joint, right_shoulder_yaw_joint, right_elbow_joint]
     ee_frame: right_ee
     # far end of the forearm (left_elbow_link mesh): max x, centre of the last 10 mm section in y, z (PCA long axis [0.997, -0.025, -0.07]), rounded to mm (y mirrored)
     ee_offset: { xyz: [0.27, 0.0, -0.018], rpy: [0.0, 0.0, 0.0] }
-    nominal: [0.0, -0.25, 0.0, 1.2]
+    nominal: [0.0, -0.2, 0.0, 1.2]
 tool_mount:
   # E already sits at the arm's mounting interface (palm frame / flange face / forearm end);
   # tool-specific adapter lengths belong to the tool definitions.

@@ -9,8 +9,8 @@ base_frame: pelvis
 standing_base_height: 1.028
 crouch_range: [0.0, 0.0]
 # floor rectangle centred on B, covering every link mesh with legs at 0 and arms at nominal:
-# mesh extents x [-0.086, 0.174], y [-0.384, 0.384] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
-footprint: { length: 0.35, width: 0.77 }
+# mesh extents x [-0.086, 0.174], y [-0.355, 0.355] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
+footprint: { length: 0.35, width: 0.72 }
 locked_joints: {}
 arms:
   left:
@@ -19,14 +19,14 @@ arms:
     ee_frame: left_ee
     # flange face of the wrist_yaw mesh: max x = 0.0630 m, rounded to mm
     ee_offset: { xyz: [0.063, 0.0, 0.0], rpy: [0.0, 0.0, 0.0] }
-    nominal: [0.0, 0.25, 0.0, 1.2, 0.0, 0.0, 0.0]
+    nominal: [0.0, 0.2, 0.0, 1.2, 0.0, 0.0, 0.0]
   right:
     tip_link: right_wrist_yaw_link
     joints: [right_shoulder_pitch_joint, right_shoulder_roll_joint, right_shoulder_yaw_joint, right_elbow_joint, right_wrist_roll_joint, right_wrist_pitch_joint, right_wrist_yaw_joint]
     ee_frame: right_ee
     # flange face of the wrist_yaw mesh: max x = 0.0630 m, rounded to mm (y mirrored)
     ee_offset: { xyz: [0.063, 0.0, 0.0], rpy: [0.0, 0.0, 0.0] }
-    nominal: [0.0, -0.25, 0.0, 1.2, 0.0, 0.0, 0.0]
+    nominal: [0.0, -0.2, 0.0, 1.2, 0.0, 0.0, 0.0]
 tool_mount:
   # E already sits at the arm's mounting interface (palm frame / flange face / forearm end);
   # tool-specific adapter lengths belong to the tool definitions.

@@ -115,7 +115,7 @@ CONFIG = {
         },
         "arms": {"tip": "elbow_link", "joints": ARM4},
         "ee_offset": "forearm_end",  # computed from the left_elbow_link mesh, see ee_offset_forearm_end()
-        "nominal_left": [0.0, 0.25, 0.0, 1.2],
+        "nominal_left": [0.0, 0.2, 0.0, 1.2],
     },
     "h1_2": {
         "src": "h1_2_description/h1_2_handless.urdf",
@@ -139,7 +139,7 @@ CONFIG = {
         },
         "arms": {"tip": "wrist_yaw_link", "joints": ARM7},
         "ee_offset": "flange_x",  # +x extent of the wrist_yaw mesh, rounded to mm
-        "nominal_left": [0.0, 0.25, 0.0, 1.2, 0.0, 0.0, 0.0],
+        "nominal_left": [0.0, 0.2, 0.0, 1.2, 0.0, 0.0, 0.0],
     },
 }
 
