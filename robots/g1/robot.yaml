@@ -70,3 +70,9 @@ allowed_collisions:
   - [left_wrist_pitch_link, left_rubber_hand]  # overlap
   - [right_elbow_link, right_wrist_pitch_link]  # two joints apart, < 5 mm
   - [right_wrist_pitch_link, right_rubber_hand]  # overlap
+  - [head_link, left_shoulder_pitch_link]  # manual: primitive artefact over random configurations
+  - [head_link, left_shoulder_roll_link]  # manual: primitive artefact over random configurations
+  - [head_link, right_shoulder_pitch_link]  # manual: primitive artefact over random configurations
+  - [head_link, right_shoulder_roll_link]  # manual: primitive artefact over random configurations
+  - [left_wrist_roll_link, left_wrist_yaw_link]  # manual: primitive artefact over random configurations
+  - [right_wrist_roll_link, right_wrist_yaw_link]  # manual: primitive artefact over random configurations

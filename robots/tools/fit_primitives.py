@@ -1026,6 +1026,16 @@ def fcl_obj(pr, T_link):
 
 
 NEAR_MM = 5.0
+# Pairs whose fitted primitives collide over a large share of random in-limit configurations although the
+# real parts cannot (found with `cargo run --release -p trocar-core --example collision_pairs -- g1 left`):
+# G1's head shell primitive reaches down over the shoulder actuators, and its wrist roll and wrist yaw
+# housings (one short link apart) overlap at wrist-pitch extremes. Without these, ~97% of random G1
+# configurations would count as self-colliding.
+MANUAL_ALLOWED = {
+    "g1": [("head_link", "left_shoulder_pitch_link"), ("head_link", "left_shoulder_roll_link"),
+           ("head_link", "right_shoulder_pitch_link"), ("head_link", "right_shoulder_roll_link"),
+           ("left_wrist_roll_link", "left_wrist_yaw_link"), ("right_wrist_roll_link", "right_wrist_yaw_link")],
+}
 
 
 def joint_distance(orig, a, b):
@@ -1233,7 +1243,8 @@ def run_robot(robot, src_root, capsules_as_cylinders=False):
     # are physically adjacent too (e.g. both sides of a wrist or hip joint pair): never checked either
     near = {key(p) for p in set(d0) | set(dn)
             if joint_distance(orig, *p) == 2 and min(d0[p], dn[p]) < NEAR_MM / 1e3}
-    extra = sorted((over0 | overn | near) - adj_set, key=lambda p: (order[p[0]], order[p[1]]))
+    manual = {key(p) for p in MANUAL_ALLOWED.get(robot, [])}
+    extra = sorted((over0 | overn | near | manual) - adj_set, key=lambda p: (order[p[0]], order[p[1]]))
     allowed = sorted(adj_set, key=lambda p: (order[p[0]], order[p[1]])) + extra
     allowed_set = set(allowed)
     # closest non-allowed pairs at nominal (the nominal pose must be collision free)
