@@ -80,6 +80,8 @@ impl Axis {
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Segment {
     pub origin: Frame,
+    /// Whether `origin.r` is exactly the identity (FK then skips a 3×3 product).
+    pub rot_identity: bool,
     pub axis: Axis,
     pub sign: f64,
     pub prismatic: bool,
@@ -134,7 +136,10 @@ impl ArmChain {
             }
             want.push(ji);
         }
-        let pos_in_path: Vec<usize> = want.iter().map(|j| path.iter().position(|p| p == j).unwrap()).collect();
+        let pos_in_path: Vec<usize> = want
+            .iter()
+            .map(|j| path.iter().position(|p| p == j).unwrap())
+            .collect();
         if pos_in_path.windows(2).any(|w| w[0] >= w[1]) {
             return Err(RobotError::Config {
                 path: cfg.urdf.clone(),
@@ -150,6 +155,7 @@ impl ArmChain {
                 let (axis, sign) = Axis::classify(&j.axis.into_inner());
                 let origin = Frame::from_iso(&(acc * j.parent_from_joint));
                 segs.push(Segment {
+                    rot_identity: origin.r == Matrix3::identity(),
                     origin,
                     axis,
                     sign,

@@ -19,38 +19,34 @@ impl ArmScratch {
     }
 }
 
-/// `origin * motion(q)` for one segment, given sin/cos of the (signed) joint value.
+/// `prev * origin * motion(q)` for one segment, given sin/cos of the joint value.
+///
+/// The rotation of `origin` is the identity for most URDF joints; then the joint rotation only mixes
+/// two columns of `prev.r` (12 multiplications instead of a 3×3 product).
 #[inline(always)]
-fn seg_frame(seg: &Segment, q: f64, s: f64, c: f64) -> Frame {
+fn step(prev: &Frame, seg: &Segment, q: f64, s: f64, c: f64) -> Frame {
     let o = &seg.origin;
+    let p = prev.p + prev.r * o.p;
+    let base = if seg.rot_identity { prev.r } else { prev.r * o.r };
     if seg.prismatic {
-        let d = seg.axis.vector() * (seg.sign * q);
         return Frame {
-            r: o.r,
-            p: o.p + o.r * d,
+            r: base,
+            p: p + base * (seg.axis.vector() * (seg.sign * q)),
         };
     }
     let s = s * seg.sign;
+    let (c0, c1, c2) = (base.column(0), base.column(1), base.column(2));
     let r = match seg.axis {
-        // Columns of O * Rx(q): (o0, c o1 + s o2, -s o1 + c o2), and likewise for y and z.
-        Axis::X => {
-            let (c0, c1, c2) = (o.r.column(0), o.r.column(1), o.r.column(2));
-            Matrix3::from_columns(&[c0.into(), c1 * c + c2 * s, c2 * c - c1 * s])
-        }
-        Axis::Y => {
-            let (c0, c1, c2) = (o.r.column(0), o.r.column(1), o.r.column(2));
-            Matrix3::from_columns(&[c0 * c - c2 * s, c1.into(), c0 * s + c2 * c])
-        }
-        Axis::Z => {
-            let (c0, c1, c2) = (o.r.column(0), o.r.column(1), o.r.column(2));
-            Matrix3::from_columns(&[c0 * c + c1 * s, c1 * c - c0 * s, c2.into()])
-        }
+        // Columns of B * Rx(q): (b0, c b1 + s b2, c b2 - s b1), and likewise for y and z.
+        Axis::X => Matrix3::from_columns(&[c0.into(), c1 * c + c2 * s, c2 * c - c1 * s]),
+        Axis::Y => Matrix3::from_columns(&[c0 * c - c2 * s, c1.into(), c0 * s + c2 * c]),
+        Axis::Z => Matrix3::from_columns(&[c0 * c + c1 * s, c1 * c - c0 * s, c2.into()]),
         Axis::General(a) => {
             let k = a.cross_matrix();
-            o.r * (Matrix3::identity() + k * s + k * k * (1.0 - c))
+            base * (Matrix3::identity() + k * s + k * k * (1.0 - c))
         }
     };
-    Frame { r, p: o.p }
+    Frame { r, p }
 }
 
 /// FK with precomputed `(sin q_i, cos q_i)` (stratified grids reuse them); fills `scratch`.
@@ -59,7 +55,7 @@ pub fn fk_sincos(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64], sc: &[(f64
     let mut t = Frame::IDENTITY;
     for (i, seg) in arm.segs.iter().enumerate() {
         let (s, c) = sc[i];
-        t = t.mul(&seg_frame(seg, q[i], s, c));
+        t = step(&t, seg, q[i], s, c);
         scratch.frames[i] = t;
     }
     let ee = t.mul(&arm.last_to_ee);
@@ -72,8 +68,8 @@ pub fn fk_sincos(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64], sc: &[(f64
 /// (sin q, cos q) (ignored for prismatic joints). Frames below `i` must be current.
 #[inline]
 pub fn fk_joint(arm: &ArmChain, scratch: &mut ArmScratch, i: usize, q: f64, s: f64, c: f64) {
-    let f = seg_frame(&arm.segs[i], q, s, c);
-    scratch.frames[i] = if i == 0 { f } else { scratch.frames[i - 1].mul(&f) };
+    let prev = if i == 0 { Frame::IDENTITY } else { scratch.frames[i - 1] };
+    scratch.frames[i] = step(&prev, &arm.segs[i], q, s, c);
 }
 
 /// Completes [`fk_joint`]: base_from_ee from the last joint frame (also stored in `scratch`).
@@ -101,8 +97,12 @@ pub fn fk_all(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64]) -> Frame {
     debug_assert_eq!(q.len(), arm.dof());
     let mut t = Frame::IDENTITY;
     for (i, seg) in arm.segs.iter().enumerate() {
-        let (s, c) = if seg.prismatic { (0.0, 1.0) } else { super::trig::sin_cos(q[i]) };
-        t = t.mul(&seg_frame(seg, q[i], s, c));
+        let (s, c) = if seg.prismatic {
+            (0.0, 1.0)
+        } else {
+            super::trig::sin_cos(q[i])
+        };
+        t = step(&t, seg, q[i], s, c);
         scratch.frames[i] = t;
     }
     let ee = t.mul(&arm.last_to_ee);
@@ -117,7 +117,11 @@ pub fn fk(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64]) -> Isometry3<f64>
 
 /// World position of joint `i`'s origin and its world axis, from a filled scratch.
 #[inline]
-pub(crate) fn joint_axis(arm: &ArmChain, scratch: &ArmScratch, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+pub(crate) fn joint_axis(
+    arm: &ArmChain,
+    scratch: &ArmScratch,
+    i: usize,
+) -> (Vector3<f64>, Vector3<f64>) {
     let f = &scratch.frames[i];
     (f.p, f.r * arm.axis(i))
 }

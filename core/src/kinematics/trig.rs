@@ -29,7 +29,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     if !(x.abs() < 1e5) {
         return x.sin_cos();
     }
-    let k = (x * std::f64::consts::FRAC_2_PI).round();
+    // Round to nearest with the 1.5·2⁵² trick: `f64::round` is a libm call on baseline x86-64.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
     let y = (x - k * PIO2_HI) - k * PIO2_LO;
     let z = y * y;
     let s = y + y * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
