@@ -12,7 +12,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::hint::black_box;
 use std::time::Instant;
 use trocar::kinematics::ik::IkScratch;
-use trocar::kinematics::{fk_all, ik, ArmChain, ArmScratch, IkOptions, IkTarget};
+use trocar::kinematics::{fk_all, fk_ee, ik, ArmChain, ArmScratch, IkOptions, IkTarget};
 use trocar::robot::urdf::JointKind;
 use trocar::robot::{resolve_robot, Robot, Side};
 
@@ -176,7 +176,13 @@ fn bench(cr: &mut Criterion) {
         }
         let mut g = cr.benchmark_group(format!("fk_{}_left", c.name));
         let mut i = 0;
-        g.bench_function("trocar", |b| {
+        g.bench_function("trocar_ee", |b| {
+            b.iter(|| {
+                i = (i + 1) & 1023;
+                black_box(fk_ee(arm, black_box(&qs[i])))
+            })
+        });
+        g.bench_function("trocar_all_frames", |b| {
             b.iter(|| {
                 i = (i + 1) & 1023;
                 black_box(fk_all(arm, &mut s, black_box(&qs[i])))

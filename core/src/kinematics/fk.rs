@@ -27,7 +27,11 @@ impl ArmScratch {
 fn step(prev: &Frame, seg: &Segment, q: f64, s: f64, c: f64) -> Frame {
     let o = &seg.origin;
     let p = prev.p + prev.r * o.p;
-    let base = if seg.rot_identity { prev.r } else { prev.r * o.r };
+    let base = if seg.rot_identity {
+        prev.r
+    } else {
+        prev.r * o.r
+    };
     if seg.prismatic {
         return Frame {
             r: base,
@@ -68,7 +72,11 @@ pub fn fk_sincos(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64], sc: &[(f64
 /// (sin q, cos q) (ignored for prismatic joints). Frames below `i` must be current.
 #[inline]
 pub fn fk_joint(arm: &ArmChain, scratch: &mut ArmScratch, i: usize, q: f64, s: f64, c: f64) {
-    let prev = if i == 0 { Frame::IDENTITY } else { scratch.frames[i - 1] };
+    let prev = if i == 0 {
+        Frame::IDENTITY
+    } else {
+        scratch.frames[i - 1]
+    };
     scratch.frames[i] = step(&prev, &arm.segs[i], q, s, c);
 }
 
@@ -95,20 +103,61 @@ pub fn fk_finish(arm: &ArmChain, scratch: &mut ArmScratch) -> Frame {
 #[inline]
 pub fn fk_all(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64]) -> Frame {
     debug_assert_eq!(q.len(), arm.dof());
+    let n = arm.segs.len();
+    if n > MAX_FAST_DOF {
+        let sc: Vec<(f64, f64)> = q.iter().map(|&v| super::trig::sin_cos(v)).collect();
+        return fk_sincos(arm, scratch, q, &sc);
+    }
+    // All sines and cosines first: a branch-free loop the compiler can vectorise.
+    let mut s = [0.0; MAX_FAST_DOF];
+    let mut c = [1.0; MAX_FAST_DOF];
+    for ((si, ci), &v) in s.iter_mut().zip(c.iter_mut()).zip(q) {
+        (*si, *ci) = super::trig::sin_cos(v);
+    }
     let mut t = Frame::IDENTITY;
-    for (i, seg) in arm.segs.iter().enumerate() {
-        let (s, c) = if seg.prismatic {
-            (0.0, 1.0)
-        } else {
-            super::trig::sin_cos(q[i])
-        };
-        t = step(&t, seg, q[i], s, c);
-        scratch.frames[i] = t;
+    for (i, (seg, f)) in arm.segs.iter().zip(scratch.frames.iter_mut()).enumerate() {
+        t = step(&t, seg, q[i], s[i], c[i]);
+        *f = t;
     }
     let ee = t.mul(&arm.last_to_ee);
     scratch.base_from_ee = ee;
     ee
 }
+
+/// base_from_ee only (no per-joint frames stored): the cheapest pose query.
+///
+/// ```
+/// # use trocar::robot::{Robot, resolve_robot, Side};
+/// # use trocar::kinematics::{fk_all, fk_ee, ArmScratch};
+/// # let Ok(path) = resolve_robot("h1_2") else { return };
+/// let robot = Robot::load(&path).unwrap();
+/// let arm = robot.arm(Side::Right);
+/// let q = [0.1, -0.2, 0.3, 0.9, 0.2, 0.1, -0.3];
+/// let a = fk_ee(arm, &q);
+/// let b = fk_all(arm, &mut ArmScratch::new(arm), &q);
+/// assert!((a.p - b.p).norm() < 1e-15 && (a.r - b.r).norm() < 1e-15);
+/// ```
+pub fn fk_ee(arm: &ArmChain, q: &[f64]) -> Frame {
+    let n = arm.segs.len();
+    assert!(
+        n <= MAX_FAST_DOF && q.len() == n,
+        "fk_ee: {} joints given for a {n}-joint chain",
+        q.len()
+    );
+    let mut s = [0.0; MAX_FAST_DOF];
+    let mut c = [1.0; MAX_FAST_DOF];
+    for ((si, ci), &v) in s.iter_mut().zip(c.iter_mut()).zip(q) {
+        (*si, *ci) = super::trig::sin_cos(v);
+    }
+    let mut t = Frame::IDENTITY;
+    for (i, seg) in arm.segs.iter().enumerate() {
+        t = step(&t, seg, q[i], s[i], c[i]);
+    }
+    t.mul(&arm.last_to_ee)
+}
+
+/// Chains up to this many joints use the stack-only FK path.
+const MAX_FAST_DOF: usize = 8;
 
 /// base_from_ee as an isometry.
 pub fn fk(arm: &ArmChain, scratch: &mut ArmScratch, q: &[f64]) -> Isometry3<f64> {
