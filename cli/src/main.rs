@@ -23,6 +23,9 @@ enum Command {
     Fk(cmd::kin::FkArgs),
     /// Inverse kinematics of one arm.
     Ik(cmd::kin::IkArgs),
+    /// Surgical procedures: ports, tools, cone task spaces, tool-tip target sampling.
+    #[command(subcommand)]
+    Procedure(cmd::procedure::ProcedureCmd),
 }
 
 fn main() {
@@ -31,6 +34,7 @@ fn main() {
         Command::Robot(c) => cmd::kin::robot(c),
         Command::Fk(a) => cmd::kin::fk(a),
         Command::Ik(a) => cmd::kin::ik(a),
+        Command::Procedure(c) => cmd::procedure::run(c),
     };
     if let Err(e) = result {
         // One line: the chain of causes joined.

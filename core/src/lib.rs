@@ -4,3 +4,4 @@
 pub mod geometry;
 pub mod robot;
 pub mod kinematics;
+pub mod task;

@@ -1,1 +1,2 @@
 pub mod kin;
+pub mod procedure;

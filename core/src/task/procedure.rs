@@ -1,0 +1,647 @@
+//! Procedures (`config/procedures/*.yaml`, reference Sec. IV-A): the table and patient, the room, and the
+//! ports — each an RCM point with a tool, a cone task space, and the humanoid and arm that hold it. The
+//! schema is documented in `config/procedures/README.md`; the list of procedures is the list of YAML
+//! files in `<config>/procedures`, and any path to a procedure YAML is accepted too.
+//!
+//! Reading files happens only in [`Procedure::load`], [`resolve_procedure`], [`list_procedures`] (and
+//! the tool loader they call); [`Procedure::from_parts`] checks already-parsed values.
+//!
+//! ```
+//! use trocar::task::procedure::{list_procedures, Procedure};
+//! assert!(list_procedures().iter().any(|n| n == "inguinal_hernia"));
+//! let p = Procedure::load_named("inguinal_hernia").unwrap();
+//! assert_eq!(p.humanoid_ports(), vec![vec![1, 2], vec![3]]);
+//! let placed = p.placed(p.table.default_height).unwrap();
+//! // Trendelenburg lowers the head end: world z of the ports depends on the height and tilt.
+//! assert!(placed.ports.iter().all(|port| port.rcm.z > p.table.default_height));
+//! assert!(p.placed(5.0).is_err());
+//! ```
+
+use super::cone::Cone;
+use super::table::{BodySolid, Solid, Table, TableTop};
+use super::tool::{resolve_tool, Tool};
+use super::{config_dir, finite, finite3, TaskError};
+use crate::robot::Side;
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What a port is used for (informational; the tool decides the kinematics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PortRole {
+    Camera,
+    Tool,
+    Retraction,
+}
+
+impl PortRole {
+    pub fn name(self) -> &'static str {
+        match self {
+            PortRole::Camera => "camera",
+            PortRole::Tool => "tool",
+            PortRole::Retraction => "retraction",
+        }
+    }
+}
+
+/// One port: in the table frame `T` in a [`Procedure`], in `W` in a [`PlacedProcedure`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Port {
+    /// 1-based, as in the reference's Table II.
+    pub id: usize,
+    pub role: PortRole,
+    /// Key into [`Procedure::tools`] (the `tool:` value of the YAML).
+    pub tool: String,
+    /// ᵀp_rcm; also the cone apex.
+    pub rcm: Vector3<f64>,
+    pub cone: Cone,
+    /// Index of the humanoid holding it (from 0).
+    pub humanoid: usize,
+    pub arm: Side,
+}
+
+/// Floor area around the table where bases may go, and the clearances (also the YAML `room:` section).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Room {
+    /// World x and y bounds of the floor area (m).
+    pub x: [f64; 2],
+    pub y: [f64; 2],
+    /// Minimum floor gap between a robot footprint and the table/patient outline (m).
+    pub table_clearance: f64,
+    /// Minimum floor gap between two robots' footprints (m).
+    pub robot_spacing: f64,
+}
+
+/// A loaded, checked procedure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Procedure {
+    pub name: String,
+    pub description: String,
+    /// The file it came from (messages only).
+    pub source: PathBuf,
+    pub table: Table,
+    pub patient: Vec<BodySolid>,
+    pub room: Room,
+    /// Sorted by id (1..=n).
+    pub ports: Vec<Port>,
+    pub tools: BTreeMap<String, Tool>,
+}
+
+/// A procedure placed in `W` for one table height.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedProcedure {
+    pub table_height: f64,
+    pub world_from_table: Isometry3<f64>,
+    /// The ports with their RCM points and cones in `W`.
+    pub ports: Vec<Port>,
+}
+
+impl Procedure {
+    /// ᵂT_T for table height `h` (must be within the table's range).
+    pub fn world_from_table(&self, h: f64) -> Result<Isometry3<f64>, TaskError> {
+        self.table
+            .world_from_table(h)
+            .map_err(|e| e.in_file(&self.source, "table"))
+    }
+
+    /// Every port's RCM and cone in `W` for table height `h`.
+    pub fn placed(&self, h: f64) -> Result<PlacedProcedure, TaskError> {
+        let world_from_table = self.world_from_table(h)?;
+        let ports = self
+            .ports
+            .iter()
+            .map(|p| Port {
+                rcm: (world_from_table * Point3::from(p.rcm)).coords,
+                cone: p.cone.transformed(&world_from_table),
+                ..p.clone()
+            })
+            .collect();
+        Ok(PlacedProcedure {
+            table_height: h,
+            world_from_table,
+            ports,
+        })
+    }
+
+    pub fn port(&self, id: usize) -> Result<&Port, TaskError> {
+        self.ports
+            .iter()
+            .find(|p| p.id == id)
+            .ok_or_else(|| TaskError::UnknownPort {
+                procedure: self.name.clone(),
+                id,
+                known: self
+                    .ports
+                    .iter()
+                    .map(|p| p.id.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// The tool at port `id`.
+    pub fn tool_of(&self, id: usize) -> Result<&Tool, TaskError> {
+        let port = self.port(id)?;
+        Ok(&self.tools[&port.tool])
+    }
+
+    /// Number of humanoids.
+    pub fn humanoid_count(&self) -> usize {
+        self.ports.iter().map(|p| p.humanoid + 1).max().unwrap_or(0)
+    }
+
+    /// Port ids per humanoid (index = humanoid).
+    pub fn humanoid_ports(&self) -> Vec<Vec<usize>> {
+        let mut out = vec![Vec::new(); self.humanoid_count()];
+        for p in &self.ports {
+            out[p.humanoid].push(p.id);
+        }
+        out
+    }
+
+    /// Check parsed values and assemble; `tools` maps every `tool:` value to its loaded tool and `path`
+    /// names the file in messages.
+    pub fn from_parts(
+        file: ProcedureFile,
+        tools: BTreeMap<String, Tool>,
+        path: &Path,
+    ) -> Result<Procedure, TaskError> {
+        let invalid = |field: &str, message: String| TaskError::Invalid {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            message,
+        };
+        let in_file = |prefix: String| move |e: TaskError| e.in_file(path, &prefix);
+        if file.name.trim().is_empty() {
+            return Err(invalid("name", "must not be empty".into()));
+        }
+        let table = file.table.check().map_err(in_file("table".into()))?;
+        let mut patient = Vec::new();
+        for (i, s) in file.patient.into_iter().enumerate() {
+            patient.push(s.check().map_err(in_file(format!("patient[{i}]")))?);
+        }
+        let room = check_room(file.room, &table).map_err(in_file("room".into()))?;
+        if file.ports.is_empty() {
+            return Err(invalid("ports", "at least one port is needed".into()));
+        }
+        let mut ports = Vec::new();
+        for (i, pf) in file.ports.into_iter().enumerate() {
+            let prefix = format!("ports[{i}]");
+            let tool = tools.get(&pf.tool).ok_or_else(|| {
+                invalid(
+                    &format!("{prefix}.tool"),
+                    format!("tool '{}' was not loaded", pf.tool),
+                )
+            })?;
+            let port = pf.check(tool, &table, &patient).map_err(in_file(prefix))?;
+            ports.push(port);
+        }
+        check_ids_and_assignment(&ports).map_err(in_file("ports".into()))?;
+        ports.sort_by_key(|p| p.id);
+        Ok(Procedure {
+            name: file.name,
+            description: file.description,
+            source: path.to_path_buf(),
+            table,
+            patient,
+            room,
+            ports,
+            tools,
+        })
+    }
+
+    /// Parse a procedure YAML text; `path` names it in messages and anchors relative tool paths.
+    /// Tools are resolved with [`resolve_tool`] and read from disk.
+    pub fn from_yaml(text: &str, path: &Path) -> Result<Procedure, TaskError> {
+        let file: ProcedureFile = serde_yaml::from_str(text).map_err(|e| TaskError::Yaml {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let mut tools = BTreeMap::new();
+        for (i, p) in file.ports.iter().enumerate() {
+            if tools.contains_key(&p.tool) {
+                continue;
+            }
+            let tool_path =
+                resolve_tool(&p.tool, path.parent()).map_err(|e| TaskError::Invalid {
+                    path: path.to_path_buf(),
+                    field: format!("ports[{i}].tool"),
+                    message: e.to_string(),
+                })?;
+            tools.insert(p.tool.clone(), Tool::load(&tool_path)?);
+        }
+        Procedure::from_parts(file, tools, path)
+    }
+
+    /// Read a procedure file (and its tools).
+    pub fn load(path: &Path) -> Result<Procedure, TaskError> {
+        let text = std::fs::read_to_string(path).map_err(|source| TaskError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Procedure::from_yaml(&text, path)
+    }
+
+    /// Load by name (`<config>/procedures/<name>.yaml`) or path.
+    pub fn load_named(name_or_path: &str) -> Result<Procedure, TaskError> {
+        Procedure::load(&resolve_procedure(name_or_path)?)
+    }
+}
+
+/// Humanoid indices must be below this.
+pub const MAX_HUMANOIDS: usize = 64;
+
+fn check_ids_and_assignment(ports: &[Port]) -> Result<(), TaskError> {
+    let mut ids: Vec<usize> = ports.iter().map(|p| p.id).collect();
+    ids.sort_unstable();
+    if ids != (1..=ports.len()).collect::<Vec<_>>() {
+        return Err(TaskError::param(
+            "id",
+            format!(
+                "port ids must be 1..={} each once, got {ids:?}",
+                ports.len()
+            ),
+        ));
+    }
+    let count = ports.iter().map(|p| p.humanoid + 1).max().unwrap_or(0);
+    for h in 0..count {
+        let mine: Vec<&Port> = ports.iter().filter(|p| p.humanoid == h).collect();
+        if mine.is_empty() {
+            return Err(TaskError::param(
+                "humanoid",
+                format!(
+                    "humanoid indices must be 0..{count} without gaps; no port uses humanoid {h}"
+                ),
+            ));
+        }
+        for side in Side::BOTH {
+            let on_arm: Vec<usize> = mine
+                .iter()
+                .filter(|p| p.arm == side)
+                .map(|p| p.id)
+                .collect();
+            if on_arm.len() > 1 {
+                return Err(TaskError::param(
+                    "arm",
+                    format!(
+                        "humanoid {h} has its {side} arm on ports {on_arm:?}; one port per arm"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The procedures directory: `<config>/procedures`.
+pub fn procedures_dir() -> PathBuf {
+    config_dir().join("procedures")
+}
+
+/// File stems of the `*.yaml` files of a directory, sorted (empty when unreadable).
+pub(crate) fn yaml_stems(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "yaml" || x == "yml"))
+                .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// The procedure names: YAML files in [`procedures_dir`].
+pub fn list_procedures() -> Vec<String> {
+    yaml_stems(&procedures_dir())
+}
+
+/// An existing file path, else `<config>/procedures/<name>.yaml`.
+pub fn resolve_procedure(name_or_path: &str) -> Result<PathBuf, TaskError> {
+    let p = Path::new(name_or_path);
+    if p.is_file() {
+        return Ok(p.to_path_buf());
+    }
+    if !name_or_path.contains('/') {
+        for ext in ["yaml", "yml"] {
+            let candidate = procedures_dir().join(format!("{name_or_path}.{ext}"));
+            if candidate.is_file() {
+                return Ok(candidate);
+            }
+        }
+    }
+    let known = list_procedures();
+    Err(TaskError::UnknownProcedure {
+        name: name_or_path.to_string(),
+        known: if known.is_empty() {
+            format!("none in {}", procedures_dir().display())
+        } else {
+            known.join(", ")
+        },
+    })
+}
+
+// ---------------------------------------------------------------------------------------------------
+// The YAML schema (raw, unchecked values).
+
+/// A procedure file as parsed (see `config/procedures/README.md`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcedureFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub table: TableFile,
+    #[serde(default)]
+    pub patient: Vec<SolidFile>,
+    pub room: Room,
+    pub ports: Vec<PortFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableFile {
+    pub top: TableTop,
+    pub height_range: [f64; 2],
+    pub default_height: f64,
+    pub tilt_deg: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolidFile {
+    pub name: String,
+    #[serde(default, rename = "box")]
+    pub cuboid: Option<BoxFile>,
+    #[serde(default)]
+    pub capsule: Option<CapsuleFile>,
+    #[serde(default)]
+    pub sphere: Option<SphereFile>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxFile {
+    pub centre: [f64; 3],
+    pub size: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CapsuleFile {
+    pub a: [f64; 3],
+    pub b: [f64; 3],
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereFile {
+    pub centre: [f64; 3],
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PortFile {
+    pub id: usize,
+    pub role: PortRole,
+    pub tool: String,
+    pub rcm: [f64; 3],
+    pub cone: ConeFile,
+    pub humanoid: usize,
+    pub arm: Side,
+}
+
+/// Cone parameters: exactly one of `axis` (a direction) or `aim` (a point the axis passes through).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConeFile {
+    #[serde(default)]
+    pub axis: Option<[f64; 3]>,
+    #[serde(default)]
+    pub aim: Option<[f64; 3]>,
+    pub span_deg: f64,
+    pub r_min: f64,
+    pub r_max: f64,
+}
+
+fn positive(field: &str, v: f64) -> Result<f64, TaskError> {
+    let v = finite(field, v)?;
+    if v <= 0.0 {
+        return Err(TaskError::param(
+            field,
+            format!("must be positive, got {v}"),
+        ));
+    }
+    Ok(v)
+}
+
+fn interval(field: &str, [lo, hi]: [f64; 2]) -> Result<[f64; 2], TaskError> {
+    finite(field, lo)?;
+    finite(field, hi)?;
+    if lo >= hi {
+        return Err(TaskError::param(
+            field,
+            format!("[{lo}, {hi}] must have lo < hi"),
+        ));
+    }
+    Ok([lo, hi])
+}
+
+impl TableFile {
+    fn check(&self) -> Result<Table, TaskError> {
+        let top = TableTop {
+            length: positive("top.length", self.top.length)?,
+            width: positive("top.width", self.top.width)?,
+            thickness: positive("top.thickness", self.top.thickness)?,
+        };
+        let height_range = interval("height_range", self.height_range)?;
+        if height_range[0] <= 0.0 {
+            return Err(TaskError::param(
+                "height_range",
+                "heights must be above the floor (> 0)",
+            ));
+        }
+        let default_height = finite("default_height", self.default_height)?;
+        if default_height < height_range[0] || default_height > height_range[1] {
+            return Err(TaskError::param(
+                "default_height",
+                format!("{default_height} is outside height_range {height_range:?}"),
+            ));
+        }
+        let tilt_deg = finite("tilt_deg", self.tilt_deg)?;
+        if tilt_deg.abs() > 60.0 {
+            return Err(TaskError::param(
+                "tilt_deg",
+                format!("must be within [-60, 60], got {tilt_deg}"),
+            ));
+        }
+        let table = Table {
+            top,
+            height_range,
+            default_height,
+            tilt: tilt_deg.to_radians(),
+        };
+        let lowest = table
+            .top_solid()
+            .lowest_z(&table.world_from_table(height_range[0])?);
+        if lowest < 0.0 {
+            return Err(TaskError::param(
+                "height_range",
+                format!(
+                    "at {} m the tilted table top reaches {lowest:.3} m, below the floor",
+                    height_range[0]
+                ),
+            ));
+        }
+        Ok(table)
+    }
+}
+
+impl SolidFile {
+    fn check(self) -> Result<BodySolid, TaskError> {
+        let solid = match (self.cuboid, self.capsule, self.sphere) {
+            (Some(b), None, None) => {
+                let size = finite3("box.size", b.size)?;
+                if size.min() <= 0.0 {
+                    return Err(TaskError::param(
+                        "box.size",
+                        format!("must be positive, got {:?}", b.size),
+                    ));
+                }
+                Solid::Box {
+                    centre: finite3("box.centre", b.centre)?,
+                    half_extents: size / 2.0,
+                }
+            }
+            (None, Some(c), None) => Solid::Capsule {
+                a: finite3("capsule.a", c.a)?,
+                b: finite3("capsule.b", c.b)?,
+                radius: positive("capsule.radius", c.radius)?,
+            },
+            (None, None, Some(s)) => {
+                let centre = finite3("sphere.centre", s.centre)?;
+                Solid::Capsule {
+                    a: centre,
+                    b: centre,
+                    radius: positive("sphere.radius", s.radius)?,
+                }
+            }
+            _ => {
+                return Err(TaskError::param(
+                    "name",
+                    format!("'{}': give exactly one of box, capsule, sphere", self.name),
+                ))
+            }
+        };
+        Ok(BodySolid {
+            name: self.name,
+            solid,
+        })
+    }
+}
+
+/// Check the `room:` section against the table.
+fn check_room(room: Room, table: &Table) -> Result<Room, TaskError> {
+    interval("x", room.x)?;
+    interval("y", room.y)?;
+    for (field, v) in [
+        ("table_clearance", room.table_clearance),
+        ("robot_spacing", room.robot_spacing),
+    ] {
+        if finite(field, v)? < 0.0 {
+            return Err(TaskError::param(field, "must not be negative"));
+        }
+    }
+    let (hx, hy) = (table.top.length / 2.0, table.top.width / 2.0);
+    if room.x[0] > -hx || room.x[1] < hx || room.y[0] > -hy || room.y[1] < hy {
+        return Err(TaskError::param(
+            "x",
+            format!(
+                "the room [{:?} x {:?}] must contain the table top (±{hx} x ±{hy} m)",
+                room.x, room.y
+            ),
+        ));
+    }
+    Ok(room)
+}
+
+impl PortFile {
+    fn check(self, tool: &Tool, table: &Table, patient: &[BodySolid]) -> Result<Port, TaskError> {
+        if self.id == 0 {
+            return Err(TaskError::param("id", "port ids start at 1"));
+        }
+        if self.humanoid >= MAX_HUMANOIDS {
+            return Err(TaskError::param(
+                "humanoid",
+                format!("must be below {MAX_HUMANOIDS}, got {}", self.humanoid),
+            ));
+        }
+        let rcm = finite3("rcm", self.rcm)?;
+        if table.top_contains(&rcm) {
+            return Err(TaskError::param(
+                "rcm",
+                format!("{:?} is inside the table top", self.rcm),
+            ));
+        }
+        if let Some(body) = patient.iter().find(|b| b.solid.contains(&rcm)) {
+            return Err(TaskError::param(
+                "rcm",
+                format!("{:?} is inside the patient solid '{}' (ports sit on the insufflated wall, outside the body)", self.rcm, body.name),
+            ));
+        }
+        let c = &self.cone;
+        let axis = match (c.axis, c.aim) {
+            (Some(axis), None) => finite3("cone.axis", axis)?,
+            (None, Some(aim)) => finite3("cone.aim", aim)? - rcm,
+            _ => return Err(TaskError::param("cone", "give exactly one of axis, aim")),
+        };
+        let span = finite("cone.span_deg", c.span_deg)?.to_radians();
+        let cone = Cone::new(
+            rcm,
+            axis,
+            span,
+            finite("cone.r_min", c.r_min)?,
+            finite("cone.r_max", c.r_max)?,
+        )
+        .map_err(|e| match e {
+            TaskError::Param { field, message } => {
+                let field = match field.as_str() {
+                    "span" => "span_deg".to_string(),
+                    "apex" => "rcm".to_string(),
+                    "axis" if c.aim.is_some() => "aim".to_string(),
+                    _ => field,
+                };
+                TaskError::param(format!("cone.{field}"), message)
+            }
+            other => other,
+        })?;
+        let [d0, d1] = cone.distance_range();
+        let [t0, t1] = tool.safe_tip_distance();
+        if d0 < t0 || d1 > t1 {
+            return Err(TaskError::param(
+                "cone",
+                format!(
+                    "tip distances [{d0:.4}, {d1:.4}] m from the RCM (r_min, r_max / cos α) leave tool '{}' range [{t0:.4}, {t1:.4}] m \
+                     allowed by its insertion_range {:?}",
+                    tool.name, tool.insertion_range
+                ),
+            ));
+        }
+        Ok(Port {
+            id: self.id,
+            role: self.role,
+            tool: self.tool,
+            rcm,
+            cone,
+            humanoid: self.humanoid,
+            arm: self.arm,
+        })
+    }
+}
