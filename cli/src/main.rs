@@ -23,6 +23,9 @@ enum Command {
     Fk(cmd::kin::FkArgs),
     /// Inverse kinematics of one arm.
     Ik(cmd::kin::IkArgs),
+    /// Capability maps: build, inspect, query, picture, benchmark.
+    #[command(subcommand)]
+    Capmap(cmd::capmap::CapmapCmd),
     /// Surgical procedures: ports, tools, cone task spaces, tool-tip target sampling.
     #[command(subcommand)]
     Procedure(cmd::procedure::ProcedureCmd),
@@ -34,6 +37,7 @@ fn main() {
         Command::Robot(c) => cmd::kin::robot(c),
         Command::Fk(a) => cmd::kin::fk(a),
         Command::Ik(a) => cmd::kin::ik(a),
+        Command::Capmap(c) => cmd::capmap::run(c),
         Command::Procedure(c) => cmd::procedure::run(c),
     };
     if let Err(e) = result {

@@ -4,4 +4,5 @@
 pub mod geometry;
 pub mod robot;
 pub mod kinematics;
+pub mod capmap;
 pub mod task;

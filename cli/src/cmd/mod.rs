@@ -1,2 +1,3 @@
+pub mod capmap;
 pub mod kin;
 pub mod procedure;

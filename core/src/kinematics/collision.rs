@@ -30,6 +30,14 @@ pub struct SelfCollision {
     statics: Vec<Placed>,
     pairs_ms: Vec<(u32, u32)>,
     pairs_mm: Vec<(u32, u32)>,
+    /// For [`Self::check_level`]: moving shapes, (moving, static) and (moving, moving) pairs grouped
+    /// by the highest segment they depend on; `*_start[l]..*_start[l + 1]` is level `l`.
+    by_level_moving: Vec<u32>,
+    by_level_ms: Vec<(u32, u32)>,
+    by_level_mm: Vec<(u32, u32)>,
+    moving_start: Vec<usize>,
+    ms_start: Vec<usize>,
+    mm_start: Vec<usize>,
     pub link_names: Vec<String>,
 }
 
@@ -114,6 +122,22 @@ impl SelfCollision {
                 }
             }
         }
+        // Group by level (stable, so each level keeps the order of `check`).
+        let levels = arm.dof();
+        let group = |items: &[(u32, u32)], level: &dyn Fn(&(u32, u32)) -> usize| {
+            let mut out: Vec<(u32, u32)> = Vec::with_capacity(items.len());
+            let mut start = vec![0];
+            for l in 0..levels {
+                out.extend(items.iter().filter(|p| level(p) == l));
+                start.push(out.len());
+            }
+            (out, start)
+        };
+        let singles: Vec<(u32, u32)> = (0..moving.len() as u32).map(|m| (m, 0)).collect();
+        let (by_level_moving, moving_start) = group(&singles, &|p| seg[p.0 as usize]);
+        let by_level_moving = by_level_moving.into_iter().map(|p| p.0).collect();
+        let (by_level_ms, ms_start) = group(&pairs_ms, &|p| seg[p.0 as usize]);
+        let (by_level_mm, mm_start) = group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
         SelfCollision {
             side,
             seg,
@@ -121,6 +145,12 @@ impl SelfCollision {
             statics,
             pairs_ms,
             pairs_mm,
+            by_level_moving,
+            by_level_ms,
+            by_level_mm,
+            moving_start,
+            ms_start,
+            mm_start,
             link_names: tree.link_names.clone(),
         }
     }
@@ -142,6 +172,45 @@ impl SelfCollision {
     /// pair is returned by [`Self::first_collision`].
     pub fn check(&self, fk: &ArmScratch, cs: &mut CollisionScratch) -> bool {
         self.first_collision(fk, cs).is_some()
+    }
+
+    /// Level-wise check for depth-first samplers: whether any checked pair whose highest moving
+    /// segment is `level` collides, given `fk.frames[..=level]` are current and this was called for
+    /// every lower level at the same frames (their shape centres are kept in `cs`). A collision at
+    /// level `l` holds for every value of the joints above `l`, so their subtree can be skipped.
+    /// Calling it for levels `0..dof` checks exactly the pairs of [`Self::check`].
+    pub fn check_level(&self, fk: &ArmScratch, cs: &mut CollisionScratch, level: usize) -> bool {
+        if cs.centers.len() != self.moving.len() {
+            cs.centers.resize(self.moving.len(), Vector3::zeros());
+        }
+        let f = &fk.frames[level];
+        for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
+            cs.centers[m as usize] = f.p + f.r * self.moving[m as usize].center;
+        }
+        for &(a, b) in &self.by_level_ms[self.ms_start[level]..self.ms_start[level + 1]] {
+            let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
+            let r = m.radius + s.radius;
+            if (cs.centers[a as usize] - s.center).norm_squared() <= r * r
+                && self.narrow(f, m, &Frame::IDENTITY, s)
+            {
+                return true;
+            }
+        }
+        for &(a, b) in &self.by_level_mm[self.mm_start[level]..self.mm_start[level + 1]] {
+            let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
+            let r = ma.radius + mb.radius;
+            if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() <= r * r
+                && self.narrow(
+                    &fk.frames[self.seg[a as usize]],
+                    ma,
+                    &fk.frames[self.seg[b as usize]],
+                    mb,
+                )
+            {
+                return true;
+            }
+        }
+        false
     }
 
     /// The first colliding (link, link) pair, by link index.

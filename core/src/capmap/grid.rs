@@ -1,0 +1,408 @@
+//! The 5D bin grid of a capability map and its discretization operator D (reference Sec. III-B).
+//!
+//! A bin is (voxel, approach direction, roll):
+//! - **voxel**: a cube of edge `voxel` on the lattice anchored at the base origin (voxel `(i, j, l)`
+//!   spans `[i, i+1) × [j, j+1) × [l, l+1)` times the edge), restricted to a box of voxels;
+//! - **approach direction**: the nearest point of the [`DirectionLattice`] to the x axis of E (the
+//!   tool shaft runs along t0's x axis and the mount is near identity, so E's x axis is the
+//!   approach direction of the tool);
+//! - **roll**: the rotation of E about its x axis, measured relative to a reference frame of the
+//!   lattice direction `d_k`: `y_ref = normalize(e_y − (e_y·d_k) d_k)` (the base y axis projected
+//!   onto the plane ⊥ d_k), `z_ref = d_k × y_ref`. E's y axis is first carried to that plane by the
+//!   minimal rotation taking E's x axis onto `d_k` (parallel transport), then
+//!   `roll = atan2(y·z_ref, y·y_ref) ∈ [−π, π)` is split into `rolls` equal bins.
+//!
+//! With this choice D commutes with the mirror S = diag(1, −1, 1): voxel `(i, j, l)` ↔
+//! `(i, −j−1, l)`, direction `k` ↔ [`DirectionLattice::mirror`]`(k)`, roll bin `r` ↔ `rolls−1−r`.
+//!
+//! Bin index: `k = voxel · (directions · rolls) + direction · rolls + roll`, voxels numbered
+//! `(x · dims_y + y) · dims_z + z` within the box.
+
+use super::direction::DirectionLattice;
+use super::CapmapError;
+use crate::kinematics::{ArmChain, Frame};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// Resolution of a capability map. Defaults: the reference's 2 cm × 100 directions × 12 rolls.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridParams {
+    /// Voxel edge (m).
+    pub voxel: f64,
+    /// Approach directions (lattice points).
+    pub directions: u32,
+    /// Roll bins about the approach direction.
+    pub rolls: u32,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        GridParams {
+            voxel: 0.02,
+            directions: 100,
+            rolls: 12,
+        }
+    }
+}
+
+impl GridParams {
+    /// Refuse sizes that cannot make a grid.
+    pub fn validate(&self) -> Result<(), CapmapError> {
+        let bad = |m: String| Err(CapmapError::BadGrid(m));
+        if !(self.voxel.is_finite() && self.voxel >= 1e-3 && self.voxel <= 1.0) {
+            return bad(format!("voxel edge {} m is outside [0.001, 1]", self.voxel));
+        }
+        if !(1..=4096).contains(&self.directions) {
+            return bad(format!(
+                "{} directions is outside 1..=4096",
+                self.directions
+            ));
+        }
+        if !(1..=360).contains(&self.rolls) {
+            return bad(format!("{} roll bins is outside 1..=360", self.rolls));
+        }
+        Ok(())
+    }
+
+    /// Orientation bins per voxel.
+    pub fn orientations(&self) -> usize {
+        self.directions as usize * self.rolls as usize
+    }
+
+    /// Short text key (cache file names).
+    pub fn key(&self) -> String {
+        format!(
+            "v{}mm-d{}-r{}",
+            (self.voxel * 1e4).round() / 10.0,
+            self.directions,
+            self.rolls
+        )
+    }
+}
+
+/// A box of voxels in integer voxel coordinates of the base frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VoxelBox {
+    /// Integer coordinates of the first voxel.
+    pub lo: [i32; 3],
+    /// Voxels along x, y, z.
+    pub dims: [u32; 3],
+}
+
+impl VoxelBox {
+    pub fn count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+}
+
+/// One bin of the 5D grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Bin {
+    /// Voxel number within the box.
+    pub voxel: u32,
+    /// `direction · rolls + roll`.
+    pub orientation: u32,
+}
+
+/// The grid of one map: resolution, box, lattice, roll reference frames.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub params: GridParams,
+    pub bbox: VoxelBox,
+    lattice: Arc<DirectionLattice>,
+    /// (y_ref, z_ref) per lattice direction.
+    refs: Vec<(Vector3<f64>, Vector3<f64>)>,
+    inv_voxel: f64,
+    roll_width: f64,
+    inv_roll_width: f64,
+}
+
+/// Roll reference frame (y_ref, z_ref) of a unit direction `d`.
+fn reference(d: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let y = Vector3::y() - d * d.y;
+    let y = if y.norm() > 1e-9 {
+        y.normalize()
+    } else {
+        // d = ±y exactly (not on the lattice, which has no point at the poles): any perpendicular.
+        Vector3::z().cross(d).normalize()
+    };
+    (y, d.cross(&y))
+}
+
+impl Grid {
+    /// A grid of `params` over `bbox`.
+    pub fn new(params: GridParams, bbox: VoxelBox) -> Result<Grid, CapmapError> {
+        params.validate()?;
+        if bbox.dims.contains(&0) {
+            return Err(CapmapError::BadGrid(format!(
+                "empty voxel box {:?}",
+                bbox.dims
+            )));
+        }
+        let bins = bbox.count() as u128 * params.orientations() as u128;
+        if bins > u64::MAX as u128 / 2 || bbox.count() > u32::MAX as usize / 2 {
+            return Err(CapmapError::BadGrid(format!(
+                "grid too large ({bins} bins)"
+            )));
+        }
+        let lattice = Arc::new(DirectionLattice::new(params.directions as usize));
+        let refs = lattice.directions().iter().map(reference).collect();
+        let roll_width = 2.0 * PI / params.rolls as f64;
+        Ok(Grid {
+            params,
+            bbox,
+            lattice,
+            refs,
+            inv_voxel: 1.0 / params.voxel,
+            roll_width,
+            inv_roll_width: 1.0 / roll_width,
+        })
+    }
+
+    /// The box enclosing every pose the arm can reach: the shoulder ± the arm's reach bound, plus
+    /// one voxel of margin.
+    pub fn box_for_arm(params: &GridParams, arm: &ArmChain) -> VoxelBox {
+        let s = arm.shoulder();
+        let r = arm.reach_bound();
+        let mut lo = [0i32; 3];
+        let mut dims = [0u32; 3];
+        for a in 0..3 {
+            let l = ((s[a] - r) / params.voxel).floor() as i32 - 1;
+            let h = ((s[a] + r) / params.voxel).floor() as i32 + 1;
+            lo[a] = l;
+            dims[a] = (h - l + 1) as u32;
+        }
+        VoxelBox { lo, dims }
+    }
+
+    /// The grid over [`Self::box_for_arm`].
+    pub fn for_arm(params: GridParams, arm: &ArmChain) -> Result<Grid, CapmapError> {
+        params.validate()?;
+        Grid::new(params, Grid::box_for_arm(&params, arm))
+    }
+
+    /// The same resolution over another box (shares the lattice).
+    pub fn with_box(&self, bbox: VoxelBox) -> Grid {
+        Grid {
+            bbox,
+            ..self.clone()
+        }
+    }
+
+    pub fn lattice(&self) -> &DirectionLattice {
+        &self.lattice
+    }
+
+    pub fn voxel_count(&self) -> usize {
+        self.bbox.count()
+    }
+
+    pub fn orientations(&self) -> usize {
+        self.params.orientations()
+    }
+
+    /// Total bins (voxels × orientations).
+    pub fn bin_count(&self) -> u64 {
+        self.voxel_count() as u64 * self.orientations() as u64
+    }
+
+    /// Linear bin index.
+    #[inline]
+    pub fn index(&self, b: Bin) -> u64 {
+        b.voxel as u64 * self.orientations() as u64 + b.orientation as u64
+    }
+
+    /// Bin of a linear index.
+    #[inline]
+    pub fn bin(&self, k: u64) -> Bin {
+        let o = self.orientations() as u64;
+        Bin {
+            voxel: (k / o) as u32,
+            orientation: (k % o) as u32,
+        }
+    }
+
+    /// (direction, roll) of an orientation number.
+    #[inline]
+    pub fn split(&self, orientation: u32) -> (u32, u32) {
+        (
+            orientation / self.params.rolls,
+            orientation % self.params.rolls,
+        )
+    }
+
+    /// Voxel of a position, None outside the box.
+    #[inline]
+    pub fn voxel_of(&self, p: &Vector3<f64>) -> Option<u32> {
+        let mut v = 0u64;
+        for a in 0..3 {
+            let i = (p[a] * self.inv_voxel).floor();
+            let l = i - self.bbox.lo[a] as f64;
+            // Also rejects NaN.
+            if !(l >= 0.0 && l < self.bbox.dims[a] as f64) {
+                return None;
+            }
+            v = v * self.bbox.dims[a] as u64 + l as u64;
+        }
+        Some(v as u32)
+    }
+
+    /// Integer voxel coordinates (base-frame lattice) of voxel number `v`.
+    pub fn voxel_coords(&self, v: u32) -> [i32; 3] {
+        let [_, dy, dz] = self.bbox.dims;
+        let v = v as u64;
+        let z = v % dz as u64;
+        let y = (v / dz as u64) % dy as u64;
+        let x = v / (dz as u64 * dy as u64);
+        [
+            self.bbox.lo[0] + x as i32,
+            self.bbox.lo[1] + y as i32,
+            self.bbox.lo[2] + z as i32,
+        ]
+    }
+
+    /// Voxel number of integer coordinates, None outside the box.
+    pub fn voxel_number(&self, c: [i32; 3]) -> Option<u32> {
+        let mut v = 0u64;
+        for (a, &ca) in c.iter().enumerate() {
+            let l = ca as i64 - self.bbox.lo[a] as i64;
+            if l < 0 || l >= self.bbox.dims[a] as i64 {
+                return None;
+            }
+            v = v * self.bbox.dims[a] as u64 + l as u64;
+        }
+        Some(v as u32)
+    }
+
+    /// Centre of voxel number `v`.
+    pub fn voxel_center(&self, v: u32) -> Vector3<f64> {
+        let c = self.voxel_coords(v);
+        Vector3::new(
+            (c[0] as f64 + 0.5) * self.params.voxel,
+            (c[1] as f64 + 0.5) * self.params.voxel,
+            (c[2] as f64 + 0.5) * self.params.voxel,
+        )
+    }
+
+    /// Orientation number of a rotation (columns: E's x, y, z axes in the base frame).
+    #[inline]
+    pub fn orientation_of(&self, r: &Matrix3<f64>) -> u32 {
+        let x: Vector3<f64> = r.column(0).into();
+        let y: Vector3<f64> = r.column(1).into();
+        let k = self.lattice.nearest(&x);
+        let roll = self.roll_of(k, &x, &y);
+        k as u32 * self.params.rolls + self.roll_bin(roll)
+    }
+
+    /// Roll (rad, in [−π, π]) of E's y axis `y` about lattice direction `k`, E's x axis being `x`.
+    #[inline]
+    pub fn roll_of(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> f64 {
+        let d = self.lattice.direction(k);
+        let c = x.dot(&d);
+        let yt = if c > -1.0 + 1e-9 {
+            // Minimal rotation taking x onto d, applied to y (Rodrigues with w = x × d, |w| = sin).
+            let w = x.cross(&d);
+            y * c + w.cross(y) + w * (w.dot(y) / (1.0 + c))
+        } else {
+            y - d * y.dot(&d)
+        };
+        let (yr, zr) = &self.refs[k];
+        yt.dot(zr).atan2(yt.dot(yr))
+    }
+
+    /// Roll bin of a roll angle in [−π, π].
+    #[inline]
+    pub fn roll_bin(&self, roll: f64) -> u32 {
+        let b = ((roll + PI) * self.inv_roll_width) as u32;
+        b.min(self.params.rolls - 1)
+    }
+
+    /// Centre roll angle of roll bin `r`.
+    pub fn roll_center(&self, r: u32) -> f64 {
+        -PI + (r as f64 + 0.5) * self.roll_width
+    }
+
+    /// D: the bin of a pose `base_from_ee`, None outside the box.
+    ///
+    /// ```
+    /// use trocar::capmap::{Grid, GridParams, VoxelBox};
+    /// let g = Grid::new(GridParams::default(), VoxelBox { lo: [-5, -5, -5], dims: [10, 10, 10] }).unwrap();
+    /// let pose = nalgebra::Isometry3::new(nalgebra::Vector3::new(0.031, -0.04, 0.07), nalgebra::Vector3::new(0.3, 1.0, -0.2));
+    /// let bin = g.discretize(&pose).unwrap();
+    /// assert_eq!(g.discretize(&g.center(bin)), Some(bin)); // D(centre(k)) = k
+    /// assert_eq!(g.voxel_coords(bin.voxel), [1, -2, 3]);
+    /// ```
+    pub fn discretize(&self, base_from_ee: &Isometry3<f64>) -> Option<Bin> {
+        self.discretize_frame(&Frame::from_iso(base_from_ee))
+    }
+
+    /// D on a [`Frame`] (the FK output).
+    #[inline]
+    pub fn discretize_frame(&self, f: &Frame) -> Option<Bin> {
+        let voxel = self.voxel_of(&f.p)?;
+        Some(Bin {
+            voxel,
+            orientation: self.orientation_of(&f.r),
+        })
+    }
+
+    /// Rotation of the centre of orientation bin `o`.
+    pub fn orientation_matrix(&self, o: u32) -> Matrix3<f64> {
+        let (k, r) = self.split(o);
+        let d = self.lattice.direction(k as usize);
+        let (yr, zr) = &self.refs[k as usize];
+        let (s, c) = self.roll_center(r).sin_cos();
+        let y = yr * c + zr * s;
+        Matrix3::from_columns(&[d, y, d.cross(&y)])
+    }
+
+    /// Centre pose (base_from_ee) of a bin: the inverse of D up to the half-widths.
+    pub fn center(&self, b: Bin) -> Isometry3<f64> {
+        let r = self.orientation_matrix(b.orientation);
+        Isometry3::from_parts(
+            Translation3::from(self.voxel_center(b.voxel)),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+        )
+    }
+
+    /// Half-widths of a bin: (voxel edge / 2, roll bin / 2) in (m, rad). The direction cell is
+    /// the lattice point's Voronoi cell (see [`Self::direction_cell_radius`]).
+    pub fn half_widths(&self) -> (f64, f64) {
+        (self.params.voxel / 2.0, self.roll_width / 2.0)
+    }
+
+    /// Largest angle from a lattice point to a direction of its Voronoi cell (covering radius),
+    /// estimated on a dense sample of the sphere.
+    pub fn direction_cell_radius(&self) -> f64 {
+        let n = 20_000;
+        let golden = PI * (3.0 - 5f64.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - (2 * i + 1) as f64 / n as f64;
+                let r = (1.0 - z * z).sqrt();
+                let u = Vector3::new(
+                    r * (golden * i as f64).cos(),
+                    r * (golden * i as f64).sin(),
+                    z,
+                );
+                let k = self.lattice.nearest(&u);
+                u.dot(&self.lattice.direction(k)).clamp(-1.0, 1.0).acos()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The mirror image S·b·S⁻¹ of a bin as integer voxel coordinates and orientation (the voxel
+    /// may lie outside this grid's box: mirror maps go to the other arm's box).
+    pub fn mirror_parts(&self, coords: [i32; 3], orientation: u32) -> ([i32; 3], u32) {
+        let (k, r) = self.split(orientation);
+        let mk = self.lattice.mirror(k as usize) as u32;
+        let mr = self.params.rolls - 1 - r;
+        (
+            [coords[0], -coords[1] - 1, coords[2]],
+            mk * self.params.rolls + mr,
+        )
+    }
+}

@@ -1,0 +1,257 @@
+//! Checks of a map against the kinematics it summarizes:
+//! - [`recall`]: end-effector poses of random collision-free configurations fall in reachable bins;
+//! - [`precision`]: IK reaches random reachable bins' centres within the bin's half-widths;
+//! - [`beyond_reach`]: poses farther from the shoulder than the arm's reach are unreachable.
+//!
+//! Each works for the map's own arm and, through [`MirroredMap`], for the other arm.
+
+use super::grid::Bin;
+use super::map::CapabilityMap;
+use super::mirror::MirroredMap;
+use crate::geometry::mirror_y;
+use crate::kinematics::ik::IkScratch;
+use crate::kinematics::{
+    fk, fk_all, ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision,
+};
+use crate::robot::{Robot, Side};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use serde::Serialize;
+
+/// Outcome of [`recall`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recall {
+    pub poses: u64,
+    pub reachable: u64,
+    pub fraction: f64,
+    /// Configurations drawn to get `poses` collision-free ones.
+    pub drawn: u64,
+}
+
+/// Query `side` in `map` (directly, or mirrored when the map is of the other arm).
+pub fn reachable_for(map: &CapabilityMap, side: Side, pose: &Isometry3<f64>) -> bool {
+    if map.arm() == side {
+        map.lookup(pose).reachable()
+    } else {
+        MirroredMap::new(map).lookup(pose).reachable()
+    }
+}
+
+/// Of `n` end-effector poses from FK of uniformly random collision-free configurations of `side`
+/// (drawn from `seed`), how many fall in reachable bins of `map`.
+pub fn recall(map: &CapabilityMap, robot: &Robot, side: Side, n: u64, seed: u64) -> Recall {
+    let arm = robot.arm(side);
+    let coll = SelfCollision::new(robot, side);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut s = ArmScratch::new(arm);
+    let mut cs = CollisionScratch::default();
+    let mut q = vec![0.0; arm.dof()];
+    let (mut poses, mut hit, mut drawn) = (0u64, 0u64, 0u64);
+    while poses < n {
+        for (j, qj) in q.iter_mut().enumerate() {
+            *qj = rng.random_range(arm.lower[j]..=arm.upper[j]);
+        }
+        drawn += 1;
+        let f = fk_all(arm, &mut s, &q);
+        if coll.check(&s, &mut cs) {
+            continue;
+        }
+        poses += 1;
+        let ok = if map.arm() == side {
+            map.lookup_frame(&f).reachable()
+        } else {
+            map.lookup(&mirror_y(&f.to_iso())).reachable()
+        };
+        hit += ok as u64;
+    }
+    Recall {
+        poses,
+        reachable: hit,
+        fraction: hit as f64 / poses.max(1) as f64,
+        drawn,
+    }
+}
+
+/// Outcome of [`precision`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Precision {
+    pub bins: u64,
+    pub solved: u64,
+    pub fraction: f64,
+    /// Of the solved: solved from the bin's representative configuration (first attempt).
+    pub from_representative: u64,
+    pub position_tolerance: f64,
+    pub angle_tolerance: f64,
+}
+
+/// The `i`-th reachable bin (voxel-major order), `i < reachable_bin_count()`.
+pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
+    // Binary search the voxel by its rank, then walk its orientation bits.
+    let n = map.reachable_voxel_count();
+    let (mut lo, mut hi) = (0usize, n);
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if map.voxel_rank_at(mid) as u64 <= i {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let mut left = i - map.voxel_rank_at(lo) as u64;
+    let bits = map.voxel_orientation_bits(lo);
+    for (w, &x) in bits.iter().enumerate() {
+        let c = x.count_ones() as u64;
+        if left < c {
+            let mut x = x;
+            for _ in 0..left {
+                x &= x - 1;
+            }
+            return Bin {
+                voxel: map.compact_voxel(lo),
+                orientation: (w * 64) as u32 + x.trailing_zeros(),
+            };
+        }
+        left -= c;
+    }
+    unreachable!("rank {i} is past the reachable bins")
+}
+
+/// For `n` uniformly drawn reachable bins of `map` (its own arm), IK to the bin centre seeded by
+/// the bin's representative configuration, with tolerances within the bin's half-widths
+/// (position: half the voxel edge; angle: the smaller of the roll half-width and the direction
+/// cell's inscribed radius), accepting only collision-free solutions whose pose D puts in the
+/// same bin.
+pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
+    let side = map.arm();
+    let arm = robot.arm(side);
+    let coll = SelfCollision::new(robot, side);
+    let g = map.grid();
+    let (pos_tol, roll_half) = g.half_widths();
+    let ang_tol = roll_half.min(inscribed_radius(map));
+    let opts = IkOptions {
+        position_tolerance: pos_tol,
+        angle_tolerance: ang_tol,
+        max_attempts: 32,
+        seed,
+        ..IkOptions::default()
+    };
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut is = IkScratch::new(arm);
+    let mut s = ArmScratch::new(arm);
+    let mut cs = CollisionScratch::default();
+    let total = map.reachable_bin_count();
+    let (mut solved, mut from_rep) = (0u64, 0u64);
+    for _ in 0..n {
+        let b = nth_reachable_bin(map, rng.random_range(0..total));
+        let target = g.center(b);
+        let rep = map.representative(b);
+        let seeds: Vec<&[f64]> = rep.iter().map(|q| q.as_slice()).collect();
+        let mut accept = |q: &[f64]| {
+            let f = fk_all(arm, &mut s, q);
+            !coll.check(&s, &mut cs) && g.discretize_frame(&f) == Some(b)
+        };
+        let out = ik(
+            arm,
+            &mut is,
+            &IkTarget::Pose(target),
+            &opts,
+            &seeds,
+            &mut accept,
+        );
+        if !out.solutions.is_empty() {
+            solved += 1;
+            if out.attempts == 1 && rep.is_some() {
+                from_rep += 1;
+            }
+        }
+    }
+    Precision {
+        bins: n,
+        solved,
+        fraction: solved as f64 / n.max(1) as f64,
+        from_representative: from_rep,
+        position_tolerance: pos_tol,
+        angle_tolerance: ang_tol,
+    }
+}
+
+/// Half the smallest angle between two lattice directions (a lower bound of every direction
+/// cell's inscribed radius).
+pub fn inscribed_radius(map: &CapabilityMap) -> f64 {
+    let d = map.grid().lattice().directions();
+    let mut best = std::f64::consts::PI;
+    for i in 0..d.len() {
+        for j in i + 1..d.len() {
+            best = best.min(d[i].dot(&d[j]).clamp(-1.0, 1.0).acos());
+        }
+    }
+    best / 2.0
+}
+
+/// A uniformly distributed unit vector (rejection sampling in the unit ball).
+pub fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let l: f64 = v.norm();
+        if l > 1e-6 && l <= 1.0 {
+            return v / l;
+        }
+    }
+}
+
+/// Outcome of [`beyond_reach`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BeyondReach {
+    pub poses: u64,
+    pub reachable: u64,
+    pub reach: f64,
+    pub margin: f64,
+}
+
+/// `n` random poses (random orientation) at distances in (reach + √3·voxel, reach + 0.5 m) from
+/// the shoulder of `side`, reach being the chain's [`crate::kinematics::ArmChain::reach_bound`]
+/// (no configuration puts E farther): how many the map calls reachable (must be none). The
+/// margin of one voxel diagonal keeps out the voxels that straddle the reach sphere, which hold
+/// reachable poses and unreachable ones alike.
+pub fn beyond_reach(
+    map: &CapabilityMap,
+    robot: &Robot,
+    side: Side,
+    n: u64,
+    seed: u64,
+) -> BeyondReach {
+    let arm = robot.arm(side);
+    let shoulder = arm.shoulder();
+    let reach = arm.reach_bound();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut hit = 0;
+    for _ in 0..n {
+        let u = random_unit(&mut rng);
+        let margin = 3f64.sqrt() * map.grid().params.voxel;
+        let r = reach + margin + rng.random_range(1e-6..0.5);
+        let rot = UnitQuaternion::from_scaled_axis(Vector3::new(
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-3.0..3.0),
+            rng.random_range(-3.0..3.0),
+        ));
+        let pose = Isometry3::from_parts((shoulder + u * r).into(), rot);
+        hit += reachable_for(map, side, &pose) as u64;
+    }
+    BeyondReach {
+        poses: n,
+        reachable: hit,
+        reach,
+        margin: 3f64.sqrt() * map.grid().params.voxel,
+    }
+}
+
+/// FK of a configuration of `side` and whether `map` calls it reachable (for spot checks).
+pub fn reachable_config(map: &CapabilityMap, robot: &Robot, side: Side, q: &[f64]) -> bool {
+    let arm = robot.arm(side);
+    reachable_for(map, side, &fk(arm, &mut ArmScratch::new(arm), q))
+}
