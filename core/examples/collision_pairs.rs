@@ -34,7 +34,7 @@ fn main() {
         }
     }
     let mut v: Vec<_> = counts.into_iter().collect();
-    v.sort_by(|a, b| b.1.cmp(&a.1));
+    v.sort_by_key(|e| std::cmp::Reverse(e.1));
     println!(
         "pairs checked (moving-static, moving-moving): {:?}",
         c.pair_counts()

@@ -264,8 +264,8 @@ pub fn ik(
                     lambda *= 10.0;
                     continue;
                 }
-                for i in 0..n {
-                    scratch.q_try[i] = (scratch.q[i] + dq[i]).clamp(arm.lower[i], arm.upper[i]);
+                for (i, qt) in scratch.q_try.iter_mut().enumerate() {
+                    *qt = (scratch.q[i] + dq[i]).clamp(arm.lower[i], arm.upper[i]);
                 }
                 fk_all(arm, &mut scratch.fk, &scratch.q_try);
                 let (p2, a2) = residual(target, &scratch.fk, w, &mut e_try);

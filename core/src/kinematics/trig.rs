@@ -1,5 +1,7 @@
 //! Fast `sin_cos` for joint angles: Cody–Waite reduction to [-π/4, π/4] and the fdlibm kernel
 //! polynomials. About 1 ulp; several times faster than two libm calls, which dominate FK otherwise.
+// The fdlibm constants are quoted at their published precision.
+#![allow(clippy::excessive_precision)]
 
 const PIO2_HI: f64 = 1.570_796_326_734_125_614_17; // first 33 bits of π/2
 const PIO2_LO: f64 = 6.077_100_506_506_192_249_32e-11; // π/2 - PIO2_HI
@@ -26,7 +28,7 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 /// ```
 #[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() < 1e5) {
+    if x.is_nan() || x.abs() >= 1e5 {
         return x.sin_cos();
     }
     // Round to nearest with the 1.5·2⁵² trick: `f64::round` is a libm call on baseline x86-64.

@@ -39,7 +39,8 @@ pub fn sanitize_urdf(xml: &str) -> String {
 
 /// Parse URDF text into urdf-rs types, tolerating unnamed materials.
 pub fn parse_urdf(xml: &str) -> Result<urdf_rs::Robot, RobotError> {
-    urdf_rs::read_from_string(&sanitize_urdf(xml)).map_err(|e| RobotError::UrdfSyntax(e.to_string()))
+    urdf_rs::read_from_string(&sanitize_urdf(xml))
+        .map_err(|e| RobotError::UrdfSyntax(e.to_string()))
 }
 
 /// Kind of a tree joint.
@@ -87,7 +88,9 @@ impl UrdfTree {
         let mut link_index = HashMap::new();
         for (i, n) in link_names.iter().enumerate() {
             if link_index.insert(n.clone(), i).is_some() {
-                return Err(RobotError::UrdfSyntax(format!("link '{n}' is defined twice")));
+                return Err(RobotError::UrdfSyntax(format!(
+                    "link '{n}' is defined twice"
+                )));
             }
         }
         let mut joints = Vec::with_capacity(robot.joints.len());
@@ -95,15 +98,20 @@ impl UrdfTree {
         let mut parent_joint: Vec<Option<usize>> = vec![None; link_names.len()];
         for j in &robot.joints {
             let find = |link: &str| {
-                link_index.get(link).copied().ok_or_else(|| RobotError::MissingLink {
-                    joint: j.name.clone(),
-                    link: link.to_string(),
-                })
+                link_index
+                    .get(link)
+                    .copied()
+                    .ok_or_else(|| RobotError::MissingLink {
+                        joint: j.name.clone(),
+                        link: link.to_string(),
+                    })
             };
             let parent = find(&j.parent.link)?;
             let child = find(&j.child.link)?;
             let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    JointKind::Revolute
+                }
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
                 ref other => {
@@ -123,15 +131,21 @@ impl UrdfTree {
             if !xyz.iter().chain(rpy.iter()).all(|v| v.is_finite()) {
                 return Err(bad("origin has a non-finite number"));
             }
-            if kind != JointKind::Fixed && !(axis.norm() > 1e-9 && axis.iter().all(|v| v.is_finite())) {
+            if kind != JointKind::Fixed
+                && !(axis.norm() > 1e-9 && axis.iter().all(|v| v.is_finite()))
+            {
                 return Err(bad("axis is zero or not finite"));
             }
             let (lower, upper) = match j.joint_type {
                 urdf_rs::JointType::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
                 _ => (j.limit.lower, j.limit.upper),
             };
-            if kind != JointKind::Fixed && !(lower.is_finite() && upper.is_finite() && lower <= upper) {
-                return Err(bad(&format!("limits [{lower}, {upper}] are not an interval")));
+            if kind != JointKind::Fixed
+                && !(lower.is_finite() && upper.is_finite() && lower <= upper)
+            {
+                return Err(bad(&format!(
+                    "limits [{lower}, {upper}] are not an interval"
+                )));
             }
             let ji = joints.len();
             if let Some(prev) = parent_joint[child] {
@@ -151,7 +165,11 @@ impl UrdfTree {
                 parent,
                 child,
                 parent_from_joint: iso_xyz_rpy(xyz, rpy),
-                axis: Unit::new_normalize(if kind == JointKind::Fixed { Vector3::z() } else { axis }),
+                axis: Unit::new_normalize(if kind == JointKind::Fixed {
+                    Vector3::z()
+                } else {
+                    axis
+                }),
                 lower,
                 upper,
             });
@@ -210,12 +228,16 @@ impl UrdfTree {
 
     /// Pose of every link in the frame of `base`, with joint values from `value(joint)`;
     /// links that are not descendants of `base` get `None`.
-    pub fn link_poses(&self, base: usize, value: impl Fn(&TreeJoint) -> f64) -> Vec<Option<Isometry3<f64>>> {
+    pub fn link_poses(
+        &self,
+        base: usize,
+        value: impl Fn(&TreeJoint) -> f64,
+    ) -> Vec<Option<Isometry3<f64>>> {
         let mut poses: Vec<Option<Isometry3<f64>>> = vec![None; self.link_names.len()];
         poses[base] = Some(Isometry3::identity());
         // Resolve lazily by walking up; memoised.
         for l in 0..self.link_names.len() {
-            self.resolve(l, base, &value, &mut poses);
+            self.resolve(l, &value, &mut poses);
         }
         poses
     }
@@ -223,7 +245,6 @@ impl UrdfTree {
     fn resolve(
         &self,
         l: usize,
-        base: usize,
         value: &impl Fn(&TreeJoint) -> f64,
         poses: &mut Vec<Option<Isometry3<f64>>>,
     ) -> Option<Isometry3<f64>> {
@@ -231,7 +252,7 @@ impl UrdfTree {
             return Some(p);
         }
         let j = &self.joints[self.parent_joint[l]?];
-        let parent = self.resolve(j.parent, base, value, poses)?;
+        let parent = self.resolve(j.parent, value, poses)?;
         let p = parent * j.parent_from_joint * j.motion(value(j));
         poses[l] = Some(p);
         Some(p)
@@ -244,7 +265,9 @@ impl TreeJoint {
         match self.kind {
             JointKind::Fixed => Isometry3::identity(),
             JointKind::Revolute => Isometry3::rotation(self.axis.into_inner() * q),
-            JointKind::Prismatic => Isometry3::translation(self.axis.x * q, self.axis.y * q, self.axis.z * q),
+            JointKind::Prismatic => {
+                Isometry3::translation(self.axis.x * q, self.axis.y * q, self.axis.z * q)
+            }
         }
     }
 }
