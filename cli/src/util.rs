@@ -28,7 +28,10 @@ pub fn parse_list(s: &str, what: &str) -> Result<Vec<f64>> {
 }
 
 pub fn print_json(v: &serde_json::Value) {
-    println!("{}", serde_json::to_string_pretty(v).expect("JSON value serializes"));
+    println!(
+        "{}",
+        serde_json::to_string_pretty(v).expect("JSON value serializes")
+    );
 }
 
 /// Round for readable output without losing what matters (1e-12).

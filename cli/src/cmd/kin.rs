@@ -6,7 +6,9 @@ use clap::{Args, Subcommand};
 use serde_json::json;
 use trocar::geometry::{pose_from_xyz_quat, xyz_quat};
 use trocar::kinematics::ik::IkScratch;
-use trocar::kinematics::{fk_all, ik as solve_ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision};
+use trocar::kinematics::{
+    fk_all, ik as solve_ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision,
+};
 use trocar::robot::Side;
 
 #[derive(Subcommand)]
@@ -95,7 +97,12 @@ pub fn robot(cmd: RobotCmd) -> Result<()> {
     if json {
         print_json(&v);
     } else {
-        println!("robot {} (base frame {}), model {}", robot.name(), robot.config.base_frame, &robot.model_hash[..12]);
+        println!(
+            "robot {} (base frame {}), model {}",
+            robot.name(),
+            robot.config.base_frame,
+            &robot.model_hash[..12]
+        );
         for side in Side::BOTH {
             let arm = robot.arm(side);
             println!("  {side} arm: {} DoF -> {}", arm.dof(), arm.ee_frame);
@@ -113,7 +120,12 @@ pub fn fk(a: FkArgs) -> Result<()> {
     let arm = robot.arm(side);
     let q = parse_list(&a.joints, "--joints")?;
     if q.len() != arm.dof() {
-        bail!("--joints: the {side} arm of {} has {} joints, got {}", robot.name(), arm.dof(), q.len());
+        bail!(
+            "--joints: the {side} arm of {} has {} joints, got {}",
+            robot.name(),
+            arm.dof(),
+            q.len()
+        );
     }
     let mut s = ArmScratch::new(arm);
     let ee = fk_all(arm, &mut s, &q).to_iso();
@@ -133,7 +145,14 @@ pub fn fk(a: FkArgs) -> Result<()> {
     if a.json {
         print_json(&v);
     } else {
-        println!("{} in {}: position {:?} quaternion(xyzw) {:?} collision {}", arm.ee_frame, robot.config.base_frame, &p[..3], &p[3..], hit.is_some());
+        println!(
+            "{} in {}: position {:?} quaternion(xyzw) {:?} collision {}",
+            arm.ee_frame,
+            robot.config.base_frame,
+            &p[..3],
+            &p[3..],
+            hit.is_some()
+        );
     }
     Ok(())
 }
@@ -142,7 +161,8 @@ pub fn ik(a: IkArgs) -> Result<()> {
     let robot = load_robot(&a.robot)?;
     let side: Side = a.arm.parse()?;
     let arm = robot.arm(side);
-    let pose = pose_from_xyz_quat(&parse_list(&a.pose, "--pose")?).map_err(|e| anyhow::anyhow!("--pose: {e}"))?;
+    let pose = pose_from_xyz_quat(&parse_list(&a.pose, "--pose")?)
+        .map_err(|e| anyhow::anyhow!("--pose: {e}"))?;
     if a.max_solutions == 0 {
         bail!("--max-solutions must be at least 1");
     }
@@ -162,15 +182,22 @@ pub fn ik(a: IkArgs) -> Result<()> {
     let mut cs = CollisionScratch::default();
     let mut flags = Vec::new();
     let seeds: Vec<&[f64]> = vec![&arm.nominal];
-    let out = solve_ik(arm, &mut IkScratch::new(arm), &target, &opts, &seeds, &mut |q| {
-        fk_all(arm, &mut fk_s, q);
-        let c = coll.check(&fk_s, &mut cs);
-        if a.collision_free && c {
-            return false;
-        }
-        flags.push(c);
-        true
-    });
+    let out = solve_ik(
+        arm,
+        &mut IkScratch::new(arm),
+        &target,
+        &opts,
+        &seeds,
+        &mut |q| {
+            fk_all(arm, &mut fk_s, q);
+            let c = coll.check(&fk_s, &mut cs);
+            if a.collision_free && c {
+                return false;
+            }
+            flags.push(c);
+            true
+        },
+    );
     let sols: Vec<_> = out
         .solutions
         .iter()
@@ -200,7 +227,10 @@ pub fn ik(a: IkArgs) -> Result<()> {
         println!("no solution found ({} attempts)", out.attempts);
     } else {
         for s in &out.solutions {
-            println!("q = {:?}  (|dp| {:.2e} m, |dθ| {:.2e} rad)", s.q, s.position_error, s.angle_error);
+            println!(
+                "q = {:?}  (|dp| {:.2e} m, |dθ| {:.2e} rad)",
+                s.q, s.position_error, s.angle_error
+            );
         }
     }
     Ok(())

@@ -92,7 +92,12 @@ impl RobotConfig {
                 )));
             }
             let finite = arm.nominal.iter().all(|v| v.is_finite())
-                && arm.ee_offset.xyz.iter().chain(&arm.ee_offset.rpy).all(|v| v.is_finite());
+                && arm
+                    .ee_offset
+                    .xyz
+                    .iter()
+                    .chain(&arm.ee_offset.rpy)
+                    .all(|v| v.is_finite());
             if !finite {
                 return Err(err(format!("arms.{side}: non-finite number")));
             }
@@ -102,7 +107,9 @@ impl RobotConfig {
         }
         let [c0, c1] = cfg.crouch_range;
         if !(c0.is_finite() && c1.is_finite() && 0.0 <= c0 && c0 <= c1) {
-            return Err(err(format!("crouch_range [{c0}, {c1}] must satisfy 0 <= lo <= hi")));
+            return Err(err(format!(
+                "crouch_range [{c0}, {c1}] must satisfy 0 <= lo <= hi"
+            )));
         }
         if !(cfg.footprint.length > 0.0 && cfg.footprint.width > 0.0) {
             return Err(err("footprint length and width must be positive".into()));

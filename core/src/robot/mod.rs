@@ -11,7 +11,9 @@ pub use urdf::{parse_urdf, sanitize_urdf, UrdfTree};
 use std::path::PathBuf;
 
 /// Which arm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
     Left,

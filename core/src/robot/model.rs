@@ -213,12 +213,14 @@ fn collision_shapes(
                     origin,
                 ),
                 urdf_rs::Geometry::Sphere { radius } => (SharedShape::ball(*radius), origin),
-                urdf_rs::Geometry::Cylinder { radius, length } => {
-                    (SharedShape::cylinder(length / 2.0, *radius), origin * z_to_y)
-                }
-                urdf_rs::Geometry::Capsule { radius, length } => {
-                    (SharedShape::capsule_y(length / 2.0, *radius), origin * z_to_y)
-                }
+                urdf_rs::Geometry::Cylinder { radius, length } => (
+                    SharedShape::cylinder(length / 2.0, *radius),
+                    origin * z_to_y,
+                ),
+                urdf_rs::Geometry::Capsule { radius, length } => (
+                    SharedShape::capsule_y(length / 2.0, *radius),
+                    origin * z_to_y,
+                ),
                 urdf_rs::Geometry::Mesh { filename, scale } => {
                     let Some(path) = mesh(filename) else {
                         missing.push(filename.clone());
