@@ -1,20 +1,19 @@
 //! Checks of a map against the kinematics it summarizes:
 //! - [`recall`]: end-effector poses of random collision-free configurations fall in reachable bins;
-//! - [`precision`]: IK reaches random reachable bins' centres within the bin's half-widths;
+//! - [`precision`]: IK towards random reachable bins' centres ends within the bin's half-widths;
 //! - [`beyond_reach`]: poses farther from the shoulder than the arm's reach are unreachable.
 //!
 //! Each works for the map's own arm and, through [`MirroredMap`], for the other arm.
 
 use super::grid::Bin;
-use super::map::CapabilityMap;
+use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
 use crate::geometry::mirror_y;
-use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{
-    fk, fk_all, ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision,
+    fk, fk_all, jacobian, ArmChain, ArmScratch, CollisionScratch, SelfCollision,
 };
 use crate::robot::{Robot, Side};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix6xX, Rotation3, UnitQuaternion, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
@@ -117,11 +116,13 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
     unreachable!("rank {i} is past the reachable bins")
 }
 
-/// For `n` uniformly drawn reachable bins of `map` (its own arm), IK to the bin centre seeded by
-/// the bin's representative configuration, with tolerances within the bin's half-widths
-/// (position: half the voxel edge; angle: the smaller of the roll half-width and the direction
-/// cell's inscribed radius), accepting only collision-free solutions whose pose D puts in the
-/// same bin.
+/// For `n` uniformly drawn reachable bins of `map` (its own arm): IK to the bin centre within the
+/// bin's half-widths. Damped least squares towards the centre pose (orientation weighted by
+/// half-voxel / roll half-width), seeded by the bin's representative configuration, then the
+/// voxel's other representatives, then random configurations; success when an iterate is
+/// collision-free and D puts it in the bin (position within the voxel, direction within the
+/// lattice cell, roll within the roll bin). A box-shaped tolerance, because a ball around the
+/// centre misses most bins of a 4-DoF arm, whose reachable poses form a 4-D set in 6-D.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
     let side = map.arm();
     let arm = robot.arm(side);
@@ -129,40 +130,38 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
     let g = map.grid();
     let (pos_tol, roll_half) = g.half_widths();
     let ang_tol = roll_half.min(inscribed_radius(map));
-    let opts = IkOptions {
-        position_tolerance: pos_tol,
-        angle_tolerance: ang_tol,
-        max_attempts: 32,
-        seed,
-        ..IkOptions::default()
-    };
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut is = IkScratch::new(arm);
     let mut s = ArmScratch::new(arm);
     let mut cs = CollisionScratch::default();
+    let mut jac = Matrix6xX::zeros(arm.dof());
     let total = map.reachable_bin_count();
     let (mut solved, mut from_rep) = (0u64, 0u64);
+    let w = pos_tol / ang_tol;
     for _ in 0..n {
         let b = nth_reachable_bin(map, rng.random_range(0..total));
         let target = g.center(b);
-        let rep = map.representative(b);
-        let seeds: Vec<&[f64]> = rep.iter().map(|q| q.as_slice()).collect();
-        let mut accept = |q: &[f64]| {
-            let f = fk_all(arm, &mut s, q);
-            !coll.check(&s, &mut cs) && g.discretize_frame(&f) == Some(b)
+        let mut seeds: Vec<Vec<f64>> = Vec::new();
+        seeds.extend(map.representative(b));
+        if let Some(c) = map.compact_id(b.voxel) {
+            seeds.extend((0..REP_FACES).filter_map(|f| map.representative_face(c, f)));
+        }
+        let reps = seeds.len();
+        for _ in 0..16 {
+            seeds.push(
+                (0..arm.dof())
+                    .map(|j| rng.random_range(arm.lower[j]..=arm.upper[j]))
+                    .collect(),
+            );
+        }
+        let mut inside = |q: &[f64], s: &mut ArmScratch| {
+            let f = fk_all(arm, s, q);
+            g.discretize_frame(&f) == Some(b) && !coll.check(s, &mut cs)
         };
-        let out = ik(
-            arm,
-            &mut is,
-            &IkTarget::Pose(target),
-            &opts,
-            &seeds,
-            &mut accept,
-        );
-        if !out.solutions.is_empty() {
-            solved += 1;
-            if out.attempts == 1 && rep.is_some() {
-                from_rep += 1;
+        for (k, q0) in seeds.iter().enumerate() {
+            if descend(arm, &mut s, &mut jac, &target, w, q0, &mut inside) {
+                solved += 1;
+                from_rep += (k == 0 && reps > 0) as u64;
+                break;
             }
         }
     }
@@ -174,6 +173,62 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
         position_tolerance: pos_tol,
         angle_tolerance: ang_tol,
     }
+}
+
+/// Damped least squares from `q0` towards `target` (orientation weighted by `w` m/rad); true as
+/// soon as an iterate satisfies `inside`.
+fn descend(
+    arm: &ArmChain,
+    s: &mut ArmScratch,
+    jac: &mut Matrix6xX<f64>,
+    target: &Isometry3<f64>,
+    w: f64,
+    q0: &[f64],
+    inside: &mut dyn FnMut(&[f64], &mut ArmScratch) -> bool,
+) -> bool {
+    let n = arm.dof();
+    let mut q = q0.to_vec();
+    let rt = target.rotation.to_rotation_matrix();
+    let mut lambda = 1e-3;
+    let mut last = f64::INFINITY;
+    for _ in 0..60 {
+        if inside(&q, s) {
+            return true;
+        }
+        // `inside` left the FK of q in s.
+        let f = &s.base_from_ee;
+        let dp = target.translation.vector - f.p;
+        let rerr = Rotation3::from_matrix_unchecked(rt.matrix() * f.r.transpose()).scaled_axis();
+        let e = Vector6::new(dp.x, dp.y, dp.z, w * rerr.x, w * rerr.y, w * rerr.z);
+        let cost = e.norm_squared();
+        lambda = if cost < last {
+            (lambda * 0.5_f64).max(1e-6)
+        } else {
+            lambda * 4.0
+        };
+        last = cost;
+        jacobian(arm, s, jac);
+        for c in 0..n {
+            for r in 3..6 {
+                jac[(r, c)] *= w;
+            }
+        }
+        let jt = jac.transpose();
+        let mut a = &jt * &*jac;
+        for i in 0..n {
+            a[(i, i)] += lambda * (1.0 + a[(i, i)]);
+        }
+        let Some(dq) = a.cholesky().map(|c| c.solve(&(&jt * e))) else {
+            return false;
+        };
+        if dq.norm() < 1e-9 {
+            return false;
+        }
+        for i in 0..n {
+            q[i] = (q[i] + dq[i]).clamp(arm.lower[i], arm.upper[i]);
+        }
+    }
+    inside(&q, s)
 }
 
 /// Half the smallest angle between two lattice directions (a lower bound of every direction
