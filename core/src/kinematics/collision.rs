@@ -73,7 +73,8 @@ impl SelfCollision {
                     *slot = Some((k, below));
                     break;
                 }
-                below = joint.parent_from_joint * joint.motion(robot.locked_value(&joint.name)) * below;
+                below =
+                    joint.parent_from_joint * joint.motion(robot.locked_value(&joint.name)) * below;
                 link = joint.parent;
             }
         }
@@ -137,7 +138,8 @@ impl SelfCollision {
         let (by_level_moving, moving_start) = group(&singles, &|p| seg[p.0 as usize]);
         let by_level_moving = by_level_moving.into_iter().map(|p| p.0).collect();
         let (by_level_ms, ms_start) = group(&pairs_ms, &|p| seg[p.0 as usize]);
-        let (by_level_mm, mm_start) = group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
+        let (by_level_mm, mm_start) =
+            group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
         SelfCollision {
             side,
             seg,
@@ -214,7 +216,11 @@ impl SelfCollision {
     }
 
     /// The first colliding (link, link) pair, by link index.
-    pub fn first_collision(&self, fk: &ArmScratch, cs: &mut CollisionScratch) -> Option<(usize, usize)> {
+    pub fn first_collision(
+        &self,
+        fk: &ArmScratch,
+        cs: &mut CollisionScratch,
+    ) -> Option<(usize, usize)> {
         cs.centers.clear();
         for (m, &k) in self.moving.iter().zip(&self.seg) {
             let f = &fk.frames[k];
