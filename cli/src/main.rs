@@ -8,7 +8,11 @@ mod cmd;
 mod util;
 
 #[derive(Parser)]
-#[command(name = "trocar", version, about = "Humanoid base placement and tool-mount planning for laparoscopic surgery")]
+#[command(
+    name = "trocar",
+    version,
+    about = "Humanoid base placement and tool-mount planning for laparoscopic surgery"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

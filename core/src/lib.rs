@@ -1,8 +1,8 @@
 //! trocar core: kinematics, capability maps, surgical task model and placement for humanoids in
 //! laparoscopic surgery. ROS-independent; see `ARCHITECTURE.md` for frames and conventions.
 
-pub mod geometry;
-pub mod robot;
-pub mod kinematics;
 pub mod capmap;
+pub mod geometry;
+pub mod kinematics;
+pub mod robot;
 pub mod task;
