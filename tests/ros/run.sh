@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs trocar's ROS 2 interop tests: prepares (or reuses) the cached Python ROS 2 Jazzy env,
-# builds the Rust peers in release mode, runs pytest on tests/ros/.
+# builds the Rust peers and the node suite in release mode, runs pytest on tests/ros/.
 # Extra arguments go to pytest (e.g. tests/ros/run.sh -k action -v).
 # Exit code: pytest's, except that "no tests collected" (5) is a failure (1).
 set -euo pipefail
@@ -13,7 +13,10 @@ eval "$EXPORTS"
 echo "[ros tests] environment ready in $((SECONDS - t0)) s (venv $TROCAR_ROS_VENV)" >&2
 
 t0=$SECONDS
-(cd "$REPO" && cargo build --release -p trocar-msgs --examples)
+NODE_PKGS=(-p trocar-capmap-server -p trocar-port-planner)
+# The placement node joins once nodes/placement is a workspace member (its tests skip otherwise).
+grep -q '"nodes/placement"' "$REPO/Cargo.toml" && NODE_PKGS+=(-p trocar-placement-node)
+(cd "$REPO" && cargo build --release -p trocar-msgs --examples && cargo build --release "${NODE_PKGS[@]}")
 echo "[ros tests] Rust peers built in $((SECONDS - t0)) s" >&2
 
 cd "$HERE"

@@ -1,0 +1,533 @@
+//! `capmap_server`: the capability maps of the configured robots on the ROS 2 graph.
+//!
+//! - loads each robot's left-arm map from the trocar cache, or builds and caches it (on a worker thread:
+//!   the node answers from the start and says which maps are still loading); the right arm is served
+//!   through the mirror S = diag(1, −1, 1);
+//! - publishes `~/metadata` (`trocar_msgs/CapabilityMapList`, reliable, transient-local) and `~/markers`
+//!   (`visualization_msgs/MarkerArray`: reachable voxels as CUBE_LISTs coloured by the log of their
+//!   configuration count, one marker of at most `markers.max_points` voxels per message, decimated to
+//!   fit `markers.max_messages` messages; transient-local);
+//! - serves `~/query_reachability` (`trocar_msgs/QueryReachability`): tool-base poses t0 in the robot's
+//!   base frame (`pelvis` or `<robot>/pelvis`) → per pose reachable, score (reachable orientation bins of
+//!   the pose's voxel / all orientation bins) and count (configurations of the pose's bin). The E pose
+//!   looked up is `base_from_t0 · (ee_from_t0)⁻¹` with the robot's default mount (`tool_mount` of its
+//!   robot.yaml, no rotation). Requests above `query.max_poses` poses are refused with the limit named.
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use ros2_client::ParameterValue as V;
+use sha2::{Digest, Sha256};
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use trocar::capmap::cache::{cache_dir, load_or_build, CacheOutcome};
+use trocar::capmap::{BuildEvent, BuildOptions, CapabilityMap, GridParams, MirroredMap};
+use trocar::robot::{resolve_robot, Robot, Side};
+use trocar_msgs::{
+    builtin_interfaces::Time,
+    geometry_msgs::{Point, Pose, Vector3 as MVector3},
+    msg::{CapabilityMapList, CapabilityMapMetadata},
+    qos,
+    srv::{QueryReachability, QueryReachabilityRequest, QueryReachabilityResponse},
+    std_msgs::{ColorRGBA, Header},
+    visualization_msgs::{Marker, MarkerArray},
+    NodeExt,
+};
+use trocar_node::convert::iso_from_pose;
+use trocar_node::params::ParamSpec;
+use trocar_node::runtime::BoxError;
+use trocar_node::{Logger, RosNode};
+
+const NODE: &str = "capmap_server";
+
+fn specs() -> Vec<ParamSpec> {
+    let d = GridParams::default();
+    vec![
+        ParamSpec::new(
+            "robots",
+            V::StringArray(vec!["g1".into()]),
+            "robots to serve (robots/<name>)",
+        ),
+        ParamSpec::new("grid.voxel", V::Double(d.voxel), "voxel edge [m]"),
+        ParamSpec::new(
+            "grid.directions",
+            V::Integer(d.directions.into()),
+            "approach directions",
+        ),
+        ParamSpec::new("grid.rolls", V::Integer(d.rolls.into()), "roll bins"),
+        ParamSpec::new(
+            "build.samples",
+            V::Integer(0),
+            "samples per map build; 0: until converged",
+        ),
+        ParamSpec::new(
+            "build.seed",
+            V::Integer(BuildOptions::default().seed as i64),
+            "build seed",
+        ),
+        ParamSpec::new(
+            "cache_dir",
+            V::String(String::new()),
+            "map cache directory; empty: $TROCAR_CACHE_DIR or ~/.cache/trocar",
+        ),
+        ParamSpec::new("markers.enabled", V::Boolean(true), "publish ~/markers"),
+        ParamSpec::new(
+            "markers.max_points",
+            V::Integer(4500),
+            "voxels per MarkerArray message (40 B each: 4500 = 180 kB)",
+        ),
+        ParamSpec::new(
+            "markers.max_messages",
+            V::Integer(48),
+            "MarkerArray messages in all (latched history depth); maps are decimated to fit",
+        ),
+        ParamSpec::new("markers.alpha", V::Double(0.5), "marker opacity"),
+        ParamSpec::new(
+            "query.max_poses",
+            V::Integer(20_000),
+            "largest query (request 56 B/pose, response 9 B/pose: 20000 = 1.1 MB in, 180 kB out)",
+        ),
+    ]
+}
+
+/// One robot's map once loaded.
+struct Served {
+    robot: Arc<Robot>,
+    map: Arc<CapabilityMap>,
+    file_hash: String,
+    loaded: Time,
+    /// (ee_from_t0)⁻¹ of the default mount.
+    t0_to_ee: Isometry3<f64>,
+}
+
+enum State {
+    Loading(Arc<AtomicU64>),
+    Ready(Served),
+    Failed(String),
+}
+
+enum LoaderMsg {
+    Ready(String, Served),
+    Failed(String, String),
+}
+
+struct Config {
+    robots: Vec<String>,
+    opts: BuildOptions,
+    cache: PathBuf,
+    markers: bool,
+    max_points: usize,
+    max_messages: usize,
+    alpha: f32,
+    max_poses: usize,
+}
+
+fn config(n: &RosNode) -> Result<Config, BoxError> {
+    let p = &n.params;
+    let grid = GridParams {
+        voxel: p.f64("grid.voxel"),
+        directions: u32::try_from(p.u64("grid.directions")?)?,
+        rolls: u32::try_from(p.u64("grid.rolls")?)?,
+    };
+    grid.validate()?;
+    let samples = p.u64("build.samples")?;
+    let robots = p.strings("robots");
+    if robots.is_empty() {
+        return Err("parameter 'robots' is empty: name at least one robot".into());
+    }
+    let cache = match p.string("cache_dir") {
+        s if s.is_empty() => cache_dir(),
+        s => PathBuf::from(s),
+    };
+    let max_points = p.u64("markers.max_points")? as usize;
+    let max_messages = p.u64("markers.max_messages")? as usize;
+    if max_points == 0 || max_messages < 2 * robots.len() {
+        return Err(format!(
+            "markers.max_points must be > 0 and markers.max_messages >= 2 per robot ({})",
+            2 * robots.len()
+        )
+        .into());
+    }
+    Ok(Config {
+        robots,
+        opts: BuildOptions {
+            grid,
+            samples: (samples > 0).then_some(samples),
+            seed: p.i64("build.seed") as u64,
+            ..BuildOptions::default()
+        },
+        cache,
+        markers: p.bool("markers.enabled"),
+        max_points,
+        max_messages,
+        alpha: p.f64("markers.alpha") as f32,
+        max_poses: p.u64("query.max_poses")? as usize,
+    })
+}
+
+/// Load or build one robot's left map (worker thread).
+fn load(name: &str, cfg: &Config, progress: &AtomicU64, log: &Logger) -> Result<Served, String> {
+    let robot = Robot::load(&resolve_robot(name).map_err(|e| e.to_string())?)
+        .map_err(|e| format!("robot '{name}': {e}"))?;
+    log.info(format!(
+        "robot '{name}': loading the left-arm map ({}) from {}",
+        cfg.opts.grid.key(),
+        cfg.cache.display()
+    ));
+    let on_event = |e: BuildEvent| match e {
+        BuildEvent::Progress { samples } => progress.store(samples, Ordering::Relaxed),
+        BuildEvent::Checkpoint { point, growth } => log.info(format!(
+            "robot '{name}': {} samples, {} reachable bins{}",
+            point.samples,
+            point.reachable_bins,
+            growth.map_or(String::new(), |g| format!(" (+{:.2} %)", 100.0 * g))
+        )),
+        _ => {}
+    };
+    let (map, outcome) = load_or_build(&cfg.cache, &robot, Side::Left, &cfg.opts, &on_event)
+        .map_err(|e| format!("robot '{name}': {e}"))?;
+    let path = match outcome {
+        CacheOutcome::Loaded(p) => {
+            log.info(format!("robot '{name}': loaded {}", p.display()));
+            p
+        }
+        CacheOutcome::Built { path, refused } => {
+            if let Some(e) = refused {
+                log.warn(format!(
+                    "robot '{name}': refused the cached map ({e}); rebuilt it"
+                ));
+            }
+            log.info(format!(
+                "robot '{name}': built and cached {}",
+                path.display()
+            ));
+            path
+        }
+    };
+    let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let file_hash = format!("{:x}", Sha256::digest(&bytes));
+    let mount = Vector3::from(robot.config.tool_mount.translation);
+    Ok(Served {
+        t0_to_ee: Isometry3::from_parts(Translation3::from(-mount), Default::default()),
+        robot: Arc::new(robot),
+        map: Arc::new(map),
+        file_hash,
+        loaded: Time::now(),
+    })
+}
+
+fn metadata(s: &Served, side: Side) -> CapabilityMapMetadata {
+    let m = s.map.meta();
+    let mirrored = side != s.map.arm();
+    let v = m.grid.voxel;
+    let mut lo = m.bbox.lo;
+    if mirrored {
+        // Voxel (i, j, l) ↔ (i, −j−1, l).
+        lo[1] = -(m.bbox.lo[1] + m.bbox.dims[1] as i32);
+    }
+    CapabilityMapMetadata {
+        header: Header::new(s.loaded, s.robot.config.base_frame.clone()),
+        robot: m.robot.clone(),
+        arm: side.name().into(),
+        model_hash: m.model_hash.clone(),
+        file_hash: s.file_hash.clone(),
+        voxel_size: v,
+        n_directions: m.grid.directions,
+        n_rolls: m.grid.rolls,
+        origin: Point::new(lo[0] as f64 * v, lo[1] as f64 * v, lo[2] as f64 * v),
+        dims: m.bbox.dims,
+        reachable_bins: m.reachable_bins,
+        reachable_voxels: m.reachable_voxels,
+        samples: m.samples,
+        convergence_samples: m.convergence.iter().map(|c| c.samples).collect(),
+        convergence_reachable_bins: m.convergence.iter().map(|c| c.reachable_bins).collect(),
+        mirrored,
+    }
+}
+
+/// Colour ramp (blue → cyan → green → yellow → red) of t in [0, 1].
+fn ramp(t: f64, alpha: f32) -> ColorRGBA {
+    let t = t.clamp(0.0, 1.0) * 4.0;
+    let (r, g, b) = match t as u32 {
+        0 => (0.0, t, 1.0),
+        1 => (0.0, 1.0, 2.0 - t),
+        2 => (t - 2.0, 1.0, 0.0),
+        _ => (1.0, (4.0 - t).max(0.0), 0.0),
+    };
+    ColorRGBA::new(r as f32, g as f32, b as f32, alpha)
+}
+
+/// The marker messages of one arm: at most `budget` messages of at most `max_points` voxels.
+fn markers(s: &Served, side: Side, cfg: &Config, budget: usize) -> Vec<MarkerArray> {
+    let map = &s.map;
+    let g = map.grid();
+    let n = map.reachable_voxel_count();
+    let stride = n.div_ceil(budget * cfg.max_points).max(1);
+    let max_count = (0..n)
+        .map(|c| map.voxel_configurations(c))
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let flip = if side != map.arm() { -1.0 } else { 1.0 };
+    let (mut points, mut colors) = (Vec::new(), Vec::new());
+    for c in (0..n).step_by(stride) {
+        let p = g.voxel_center(map.compact_voxel(c));
+        points.push(Point::new(p.x, flip * p.y, p.z));
+        let k = map.voxel_configurations(c) as f64;
+        colors.push(ramp((1.0 + k).ln() / (1.0 + max_count).ln(), cfg.alpha));
+    }
+    let size = g.params.voxel * stride as f64;
+    let header = Header::new(s.loaded, s.robot.config.base_frame.clone());
+    points
+        .chunks(cfg.max_points)
+        .zip(colors.chunks(cfg.max_points))
+        .enumerate()
+        .map(|(i, (pts, cols))| MarkerArray {
+            markers: vec![Marker {
+                header: header.clone(),
+                ns: format!("{}/{}", s.robot.name(), side),
+                id: i as i32,
+                r#type: Marker::CUBE_LIST,
+                action: Marker::ADD,
+                pose: Pose::default(),
+                scale: MVector3::new(size, size, size),
+                color: ColorRGBA::new(1.0, 1.0, 1.0, cfg.alpha),
+                points: pts.to_vec(),
+                colors: cols.to_vec(),
+                ..Default::default()
+            }],
+        })
+        .collect()
+}
+
+fn refuse(message: String) -> QueryReachabilityResponse {
+    QueryReachabilityResponse {
+        success: false,
+        message,
+        ..Default::default()
+    }
+}
+
+fn answer(
+    states: &BTreeMap<String, State>,
+    req: &QueryReachabilityRequest,
+    max_poses: usize,
+) -> QueryReachabilityResponse {
+    let served: Vec<&str> = states.keys().map(String::as_str).collect();
+    let s = match states.get(&req.robot) {
+        None => {
+            return refuse(format!(
+                "unknown robot '{}': this server serves {} (parameter 'robots')",
+                req.robot,
+                served.join(", ")
+            ))
+        }
+        Some(State::Loading(p)) => {
+            return refuse(format!(
+                "the capability map of '{}' is still loading ({} samples so far); retry shortly",
+                req.robot,
+                p.load(Ordering::Relaxed)
+            ))
+        }
+        Some(State::Failed(e)) => {
+            return refuse(format!(
+                "the capability map of '{}' is unavailable: {e}",
+                req.robot
+            ))
+        }
+        Some(State::Ready(s)) => s,
+    };
+    let side = match req.arm.as_str() {
+        "left" => Side::Left,
+        "right" => Side::Right,
+        other => return refuse(format!("unknown arm '{other}' (left or right)")),
+    };
+    let base = &s.robot.config.base_frame;
+    let frame = &req.poses.header.frame_id;
+    let prefixed = format!("{}/{base}", req.robot);
+    if frame != base && *frame != prefixed {
+        return refuse(format!(
+            "unknown frame '{frame}': poses must be in the base frame of '{}' ('{base}' or '{prefixed}'); \
+             transform them first",
+            req.robot
+        ));
+    }
+    let poses = &req.poses.poses;
+    if poses.is_empty() {
+        return refuse("poses is empty: nothing to look up".into());
+    }
+    if poses.len() > max_poses {
+        return refuse(format!(
+            "{} poses exceed the limit of {max_poses} per request (parameter query.max_poses; \
+             requests use 56 B and responses 9 B per pose): split the request",
+            poses.len()
+        ));
+    }
+    let map = &s.map;
+    let orientations = map.grid().orientations() as f32;
+    let mut out = QueryReachabilityResponse {
+        success: true,
+        message: String::new(),
+        reachable: Vec::with_capacity(poses.len()),
+        score: Vec::with_capacity(poses.len()),
+        count: Vec::with_capacity(poses.len()),
+    };
+    for (i, p) in poses.iter().enumerate() {
+        let t0 = match iso_from_pose(p) {
+            Ok(t) => t,
+            Err(e) => return refuse(format!("poses[{i}]: {e}")),
+        };
+        let ee = t0 * s.t0_to_ee;
+        let l = if side == map.arm() {
+            map.lookup(&ee)
+        } else {
+            MirroredMap::new(map).lookup(&ee).stored
+        };
+        let score = l
+            .bin
+            .and_then(|b| map.compact_id(b.voxel))
+            .map_or(0.0, |c| map.voxel_orientations(c) as f32 / orientations);
+        out.reachable.push(l.reachable());
+        out.score.push(score);
+        out.count.push(l.count.into());
+    }
+    out
+}
+
+fn main() {
+    trocar_node::runtime::main_with(NODE, run);
+}
+
+fn run() -> Result<(), BoxError> {
+    let mut ros = RosNode::start(NODE, &specs())?;
+    let cfg = Arc::new(config(&ros)?);
+    let log = ros.log.clone();
+    let latched = qos::latched(1);
+    let metadata_pub = ros
+        .node
+        .ros_publisher::<CapabilityMapList>(&ros.name("~/metadata")?, &latched)?;
+    let markers_pub = ros
+        .node
+        .ros_publisher::<MarkerArray>(&ros.name("~/markers")?, &qos::latched(cfg.max_messages))?;
+    let server = ros
+        .node
+        .ros_server::<QueryReachability>(&ros.name("~/query_reachability")?, &qos::services())?;
+
+    // Worker: one robot after the other (a build uses every core).
+    let (tx, rx) = async_channel::unbounded::<LoaderMsg>();
+    let states = RefCell::new(BTreeMap::new());
+    let mut progress = Vec::new();
+    for r in &cfg.robots {
+        let p = Arc::new(AtomicU64::new(0));
+        states
+            .borrow_mut()
+            .insert(r.clone(), State::Loading(p.clone()));
+        progress.push((r.clone(), p));
+    }
+    {
+        let (cfg, log, shutdown) = (cfg.clone(), log.clone(), ros.shutdown.clone());
+        std::thread::Builder::new()
+            .name("capmap-loader".into())
+            .spawn(move || {
+                for (name, p) in progress {
+                    if shutdown.is_set() {
+                        break;
+                    }
+                    let msg = match load(&name, &cfg, &p, &log) {
+                        Ok(s) => LoaderMsg::Ready(name, s),
+                        Err(e) => LoaderMsg::Failed(name, e),
+                    };
+                    if tx.send_blocking(msg).is_err() {
+                        break;
+                    }
+                }
+            })?;
+    }
+    log.info(format!(
+        "{} up (domain {}): serving {} on {}; maps {} loading",
+        ros.names.fully_qualified(),
+        ros.domain_id,
+        cfg.robots.join(", "),
+        ros.names.resolve("~/query_reachability")?,
+        cfg.opts.grid.key()
+    ));
+
+    let loader_loop = async {
+        while let Ok(msg) = rx.recv().await {
+            let mut st = states.borrow_mut();
+            match msg {
+                LoaderMsg::Ready(name, s) => {
+                    log.info(format!(
+                        "robot '{name}': {} reachable bins in {} voxels; serving both arms",
+                        s.map.reachable_bin_count(),
+                        s.map.reachable_voxel_count()
+                    ));
+                    if cfg.markers {
+                        let budget = cfg.max_messages / (2 * cfg.robots.len());
+                        for side in Side::BOTH {
+                            for m in markers(&s, side, &cfg, budget) {
+                                if let Err(e) = markers_pub.publish(m) {
+                                    log.warn(format!("markers publish failed: {e:?}"));
+                                }
+                            }
+                        }
+                    }
+                    st.insert(name, State::Ready(s));
+                }
+                LoaderMsg::Failed(name, e) => {
+                    log.error(format!("robot '{name}': {e}"));
+                    st.insert(name, State::Failed(e));
+                }
+            }
+            let list = CapabilityMapList {
+                maps: st
+                    .values()
+                    .filter_map(|s| match s {
+                        State::Ready(s) => Some(Side::BOTH.map(|side| metadata(s, side))),
+                        _ => None,
+                    })
+                    .flatten()
+                    .collect(),
+            };
+            if let Err(e) = metadata_pub.publish(list) {
+                log.warn(format!("metadata publish failed: {e:?}"));
+            }
+        }
+        futures::future::pending::<()>().await;
+    };
+
+    let service_loop = async {
+        loop {
+            match server.async_receive_request().await {
+                Ok((id, req)) => {
+                    let t = std::time::Instant::now();
+                    let resp = answer(&states.borrow(), &req, cfg.max_poses);
+                    if !resp.success {
+                        log.warn(format!("query_reachability refused: {}", resp.message));
+                    } else {
+                        log.debug(format!(
+                            "query_reachability: {} poses of {}/{} in {:.2} ms",
+                            req.poses.poses.len(),
+                            req.robot,
+                            req.arm,
+                            t.elapsed().as_secs_f64() * 1e3
+                        ));
+                    }
+                    if let Err(e) = server.async_send_response(id, resp).await {
+                        log.warn(format!("query_reachability response failed: {e:?}"));
+                    }
+                }
+                Err(e) => log.warn(format!("query_reachability: bad request: {e:?}")),
+            }
+        }
+    };
+
+    ros.shutdown.clone().block_on(async {
+        futures::future::join(loader_loop, service_loop).await;
+    });
+    log.info("shutting down");
+    drop(server);
+    ros.stop();
+    Ok(())
+}

@@ -1,0 +1,968 @@
+"""trocar's node suite (capmap_server, port_planner, placement) against rclpy on Fast DDS.
+
+The suite runs from launch_scripts/trocar_suite.sh with small maps and a quick placement search. From
+rclpy: the graph (nodes, topics with types as `ros2 topic list -t` shows them, services, the action),
+~/metadata and ~/markers, ~/query_reachability, PortTargets → ToolBaseTargets and PlanToolBase, a
+PlanPlacement goal with feedback and result, a canceled goal, /tf_static, the recorded rosbag2 bag
+(read back with mcap-ros2-support and rosbags), bad input everywhere, and that the nodes keep serving
+other clients after it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import random
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.action import ActionClient
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rosutil import REPO, diff, spin_until, to_plain
+from suite import NODES, Suite, call, node_binary, placement_available, wait_ready, wait_until
+
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED = 4, 5, 6
+# The quick goal of these tests: cholecystectomy, two G1, small maps, 40 IK targets per port.
+needs_placement = pytest.mark.skipif(
+    not placement_available(), reason="the placement node is not built (nodes/placement is not a workspace member)"
+)
+GOAL = dict(procedure="cholecystectomy", robots=["g1", "g1"], method="base-mount", n_targets=40, seed=3)
+
+
+@pytest.fixture(scope="module")
+def suite(ros_node, tmp_path_factory):
+    for n in NODES:
+        if not node_binary(n).exists():
+            pytest.fail(f"{node_binary(n)} is missing: run tests/ros/run.sh (it builds the nodes)")
+    from rcl_interfaces.msg import Log
+
+    node, executor = ros_node
+    rosout = []
+    rosout_sub = node.create_subscription(
+        Log, "/rosout", lambda m: rosout.append(m) if m.name in NODES else None, LATCHED
+    )
+    s = Suite(tmp_path_factory.mktemp("suite"))
+    s.rosout = rosout
+    try:
+        wait_ready(node, executor)
+        yield s
+    finally:
+        node.destroy_subscription(rosout_sub)
+        rc = s.stop()
+        log = s.log()
+        assert rc in (0, 130), f"launcher exited with {rc}; log tail:\n{log[-4000:]}"
+        # Every node logged its clean shutdown and none crashed.
+        for n in NODES:
+            assert f"[{n}]: shutting down" in log, f"{n} did not shut down cleanly:\n{log[-4000:]}"
+        assert "panicked" not in log, log[-4000:]
+
+
+def make_pose(x, y, z, q=(0.0, 0.0, 0.0, 1.0)):
+    from geometry_msgs.msg import Pose
+
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = float(x), float(y), float(z)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = map(float, q)
+    return p
+
+
+def random_quat(rng):
+    v = rng.normal(size=4)
+    v /= np.linalg.norm(v)
+    return v  # x, y, z, w
+
+
+def quat_to_matrix(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(r):
+    w = math.sqrt(max(0.0, 1 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
+    return np.array([x, y, z, w])
+
+
+# ------------------------------------------------------------------------------------------ graph
+
+
+def test_graph_lists_nodes_topics_services_and_action(ros_node, suite):
+    node, executor = ros_node
+    want_topics = {
+        "/capmap_server/metadata": "trocar_msgs/msg/CapabilityMapList",
+        "/capmap_server/markers": "visualization_msgs/msg/MarkerArray",
+        "/port_planner/port_targets": "trocar_msgs/msg/PortTargets",
+        "/port_planner/tool_base_targets": "trocar_msgs/msg/ToolBaseTargets",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+        "/placement/plan_placement/_action/feedback": "trocar_msgs/action/PlanPlacement_FeedbackMessage",
+        "/placement/plan_placement/_action/status": "action_msgs/msg/GoalStatusArray",
+        "/rosout": "rcl_interfaces/msg/Log",
+    }
+    want_services = {
+        "/capmap_server/query_reachability": "trocar_msgs/srv/QueryReachability",
+        "/port_planner/plan_tool_base": "trocar_msgs/srv/PlanToolBase",
+        "/placement/plan_placement/_action/send_goal": "trocar_msgs/action/PlanPlacement_SendGoal",
+        "/placement/plan_placement/_action/get_result": "trocar_msgs/action/PlanPlacement_GetResult",
+        "/placement/plan_placement/_action/cancel_goal": "action_msgs/srv/CancelGoal",
+        "/capmap_server/get_parameters": "rcl_interfaces/srv/GetParameters",
+    }
+
+    if "placement" not in NODES:
+        want_topics = {k: v for k, v in want_topics.items() if "placement" not in k and k != "/tf_static"}
+        want_services = {k: v for k, v in want_services.items() if "placement" not in k}
+
+    def seen():
+        topics = dict(node.get_topic_names_and_types())  # what `ros2 topic list -t` prints
+        services = dict(node.get_service_names_and_types())
+        return all(t in topics.get(n, []) for n, t in want_topics.items()) and all(
+            t in services.get(n, []) for n, t in want_services.items()
+        )
+
+    assert spin_until(executor, seen, 30), (
+        f"topics {node.get_topic_names_and_types()}\nservices {node.get_service_names_and_types()}"
+    )
+    nodes = node.get_node_names_and_namespaces()
+    for n in NODES:
+        assert (n, "/") in nodes, nodes
+    # `ros2 topic info -v`: the metadata publisher is reliable and transient-local.
+    info = node.get_publishers_info_by_topic("/capmap_server/metadata")
+    assert info and info[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert info[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
+
+
+def test_parameters_visible_through_the_parameter_services(ros_node, suite):
+    from rcl_interfaces.srv import GetParameters
+
+    node, executor = ros_node
+    client = node.create_client(GetParameters, "/capmap_server/get_parameters")
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        req = GetParameters.Request()
+        req.names = ["robots", "grid.voxel", "query.max_poses"]
+        resp = call(executor, client, req)
+        robots, voxel, max_poses = resp.values
+        # small_maps.yaml overrides trocar.yaml.
+        assert list(robots.string_array_value) == ["g1", "h1"]
+        assert voxel.double_value == pytest.approx(0.1)
+        assert max_poses.integer_value == 20000
+    finally:
+        node.destroy_client(client)
+
+
+def test_rosout_carries_node_logs(ros_node, suite):
+    _, executor = ros_node
+    assert spin_until(executor, lambda: {m.name for m in suite.rosout} >= set(NODES), 20), (
+        f"rosout records from {sorted({m.name for m in suite.rosout})}"
+    )
+
+
+# ------------------------------------------------------------------------------------ capmap_server
+
+
+def metadata(ros_node, robots=("g1", "h1")):
+    from trocar_msgs.msg import CapabilityMapList
+
+    node, executor = ros_node
+    got = []
+    sub = node.create_subscription(CapabilityMapList, "/capmap_server/metadata", got.append, LATCHED)
+    try:
+        assert spin_until(
+            executor, lambda: got and {m.robot for m in got[-1].maps} >= set(robots), 60
+        ), "no complete metadata"
+        return got[-1]
+    finally:
+        node.destroy_subscription(sub)
+
+
+def test_metadata_lists_both_arms_of_each_robot(ros_node, suite):
+    maps = metadata(ros_node).maps
+    by = {(m.robot, m.arm): m for m in maps}
+    assert set(by) == {("g1", "left"), ("g1", "right"), ("h1", "left"), ("h1", "right")}
+    for robot in ("g1", "h1"):
+        left, right = by[(robot, "left")], by[(robot, "right")]
+        assert (left.mirrored, right.mirrored) == (False, True)
+        assert left.header.frame_id == "pelvis"
+        assert left.voxel_size == pytest.approx(0.1) and (left.n_directions, left.n_rolls) == (12, 4)
+        assert left.samples >= 200000 and left.reachable_bins > 0 and left.reachable_voxels > 0
+        assert len(left.convergence_samples) == len(left.convergence_reachable_bins) >= 1
+        assert len(left.model_hash) == 64 and len(left.file_hash) == 64
+        # The mirror: same counts, grid reflected about y = 0.
+        assert right.reachable_bins == left.reachable_bins and list(right.dims) == list(left.dims)
+        assert right.origin.y == pytest.approx(-(left.origin.y + left.dims[1] * left.voxel_size))
+
+
+def test_markers_are_small_messages_of_reachable_voxels(ros_node, suite):
+    from rclpy.serialization import serialize_message
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    node, executor = ros_node
+    maps = {(m.robot, m.arm): m for m in metadata(ros_node).maps}
+    got = []
+    sub = node.create_subscription(MarkerArray, "/capmap_server/markers", got.append, LATCHED)
+    try:
+        def voxels(ns):
+            return sum(len(m.points) for a in got for m in a.markers if m.ns == ns)
+
+        complete = lambda: all(voxels(f"{r}/{a}") == maps[(r, a)].reachable_voxels for r, a in maps)  # noqa: E731
+        assert spin_until(executor, complete, 30), {f"{r}/{a}": voxels(f"{r}/{a}") for r, a in maps}
+        for a in got:
+            assert len(serialize_message(a)) <= 200_000
+            for m in a.markers:
+                assert m.type == Marker.CUBE_LIST and len(m.colors) == len(m.points) > 0
+                assert m.header.frame_id == "pelvis"
+        # Right-arm voxels are the left-arm voxels mirrored about y = 0.
+        pts = lambda ns: sorted(  # noqa: E731
+            (round(p.x, 6), round(p.y, 6), round(p.z, 6)) for a in got for m in a.markers if m.ns == ns for p in m.points
+        )
+        assert pts("g1/right") == sorted((x, -y, z) for x, y, z in pts("g1/left"))
+    finally:
+        node.destroy_subscription(sub)
+
+
+def query(ros_node, robot, arm, poses, frame="pelvis"):
+    from geometry_msgs.msg import PoseArray
+    from trocar_msgs.srv import QueryReachability
+
+    node, executor = ros_node
+    client = node.create_client(QueryReachability, "/capmap_server/query_reachability")
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        req = QueryReachability.Request()
+        req.robot, req.arm = robot, arm
+        req.poses = PoseArray()
+        req.poses.header.frame_id = frame
+        req.poses.poses = poses
+        return call(executor, client, req, timeout=20)
+    finally:
+        node.destroy_client(client)
+
+
+def workspace_poses(rng, n, y_sign=1.0):
+    """Tool poses around the left arm's workspace (and their mirror images with y_sign = -1)."""
+    out = []
+    for _ in range(n):
+        x, y, z = rng.uniform(-0.2, 0.6), rng.uniform(-0.2, 0.7), rng.uniform(-0.5, 0.5)
+        q = random_quat(rng)
+        out.append((x, y, z, q))
+    return out
+
+
+def mirrored(x, y, z, q):
+    # S R S with S = diag(1, -1, 1): quaternion (x, y, z, w) -> (-x, y, -z, w).
+    return (x, -y, z, np.array([-q[0], q[1], -q[2], q[3]]))
+
+
+def test_query_reachability_answers_and_mirror_symmetry(ros_node, suite):
+    rng = np.random.default_rng(11)
+    samples = workspace_poses(rng, 2000)
+    left = query(ros_node, "g1", "left", [make_pose(x, y, z, q) for x, y, z, q in samples])
+    assert left.success, left.message
+    assert len(left.reachable) == len(left.score) == len(left.count) == len(samples)
+    reachable = np.array(left.reachable)
+    count = np.array(left.count)
+    score = np.array(left.score)
+    assert 0 < reachable.sum() < len(samples), "the sample should straddle the workspace boundary"
+    assert np.all((count > 0) == reachable) and np.all((score >= 0) & (score <= 1))
+    assert np.all(score[reachable] > 0)
+    # The right arm through the mirror: M_R(S T S) = M_L(T), exactly.
+    right = query(ros_node, "g1", "right", [make_pose(*mirrored(*s)) for s in samples])
+    assert right.success, right.message
+    assert list(right.reachable) == list(left.reachable) and list(right.count) == list(left.count)
+    # The prefixed base frame is accepted too; far away is unreachable (an answer, not an error).
+    far = query(ros_node, "g1", "left", [make_pose(5.0, 0.0, 0.0)], frame="g1/pelvis")
+    assert far.success and list(far.reachable) == [False] and list(far.count) == [0]
+
+
+def test_query_reachability_bad_input_is_refused_with_a_reason(ros_node, suite):
+    ok = [make_pose(0.2, 0.2, 0.0)]
+    cases = [
+        (("nao", "left", ok, "pelvis"), r"unknown robot 'nao'.*g1, h1"),
+        (("g1", "middle", ok, "pelvis"), r"unknown arm 'middle'"),
+        (("g1", "left", ok, "world"), r"unknown frame 'world'.*'pelvis'"),
+        (("g1", "left", ok, ""), r"unknown frame ''"),
+        (("g1", "left", [], "pelvis"), r"poses is empty"),
+        (("g1", "left", [make_pose(0.1, math.nan, 0.0)], "pelvis"), r"poses\[0\].*non-finite"),
+        (("g1", "left", ok + [make_pose(0, 0, 0, (0, 0, 0, 0))], "pelvis"), r"poses\[1\].*unit quaternion"),
+        (("g1", "left", [make_pose(0, 0, 0, (0, math.inf, 0, 1))], "pelvis"), r"non-finite"),
+    ]
+    for (robot, arm, poses, frame), pattern in cases:
+        r = query(ros_node, robot, arm, poses, frame)
+        assert not r.success and re.search(pattern, r.message), (robot, arm, frame, r.message)
+        assert len(r.reachable) == len(r.score) == len(r.count) == 0
+    # Still serving.
+    assert query(ros_node, "g1", "left", ok).success
+
+
+def test_query_of_a_million_poses_is_refused_naming_the_limit(ros_node, suite):
+    """10^6 poses (a 56 MB request): refused with the limit, and the server keeps serving."""
+    from geometry_msgs.msg import Pose
+
+    poses = [Pose() for _ in range(1_000_000)]
+    t = time.monotonic()
+    r = query(ros_node, "g1", "left", poses)
+    assert not r.success and "limit of 20000" in r.message and "query.max_poses" in r.message, r.message
+    print(f"10^6-pose refusal round trip {time.monotonic() - t:.2f} s")
+    assert query(ros_node, "g1", "left", [make_pose(0.2, 0.2, 0.0)]).success
+
+
+def test_query_round_trip_of_ten_thousand_poses(ros_node, suite):
+    """The benchmark of BENCHMARKS.md ("ROS"): here only a generous bound (CI machines vary)."""
+    from geometry_msgs.msg import PoseArray
+    from trocar_msgs.srv import QueryReachability
+
+    node, executor = ros_node
+    rng = np.random.default_rng(5)
+    req = QueryReachability.Request()
+    req.robot, req.arm = "g1", "left"
+    req.poses = PoseArray()
+    req.poses.header.frame_id = "pelvis"
+    req.poses.poses = [make_pose(x, y, z, q) for x, y, z, q in workspace_poses(rng, 10_000)]
+    client = node.create_client(QueryReachability, "/capmap_server/query_reachability")
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        call(executor, client, req, timeout=20)  # warm-up (discovery, first-call latency)
+        times = []
+        for _ in range(10):
+            t = time.perf_counter()
+            r = call(executor, client, req, timeout=20)
+            times.append(time.perf_counter() - t)
+            assert r.success and len(r.reachable) == 10_000
+        med = sorted(times)[len(times) // 2]
+        print(f"query_reachability 10^4 poses: median {med * 1e3:.1f} ms, min {min(times) * 1e3:.1f} ms")
+        assert med < 0.5
+    finally:
+        node.destroy_client(client)
+
+
+# ------------------------------------------------------------------------------------- port_planner
+
+
+def tool_yaml(name):
+    return yaml.safe_load((REPO / "config" / "tools" / f"{name}.yaml").read_text())
+
+
+def endoscope_targets(rcm, rng, n):
+    """Tip poses of a 0° endoscope through `rcm`: tip x along the line from the RCM, random roll."""
+    out = []
+    for _ in range(n):
+        d = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), -1.0])
+        d /= np.linalg.norm(d)
+        tip = np.asarray(rcm) + d * rng.uniform(0.1, 0.3)
+        y = np.cross([0, 0, 1.0], d)
+        y /= np.linalg.norm(y)
+        r = np.column_stack([d, y, np.cross(d, y)])
+        roll = rng.uniform(0, 2 * math.pi)
+        c, s = math.cos(roll), math.sin(roll)
+        r = r @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        out.append((tip, matrix_to_quat(r)))
+    return out
+
+
+def check_tool_bases(result, tips, rcm, tool):
+    """Independent check of every tool-base pose: shaft through the RCM, insertion in range, and for
+    the endoscope the tip at the end of the shaft."""
+    t = tool_yaml(tool)
+    s0, s1 = t["insertion_range"]
+    for pose, k in zip(result.tool_base_poses.poses, result.target_index):
+        p = np.array([pose.position.x, pose.position.y, pose.position.z])
+        a = quat_to_matrix([pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w])[:, 0]
+        v = np.asarray(rcm) - p
+        assert np.linalg.norm(np.cross(v, a)) < 1e-6, "shaft misses the RCM"
+        assert s0 - 1e-9 <= v @ a <= s1 + 1e-9, "insertion out of range"
+        if tool == "endoscope":
+            assert np.linalg.norm(p + a * t["shaft_length"] - tips[k][0]) < 1e-6
+
+
+def port_targets_msg(port, tool, rcm, tips, frame="world"):
+    from trocar_msgs.msg import PortTargets
+
+    m = PortTargets()
+    m.header.frame_id = frame
+    m.port, m.tool = port, tool
+    m.rcm.x, m.rcm.y, m.rcm.z = map(float, rcm)
+    m.tip_targets.header.frame_id = frame
+    m.tip_targets.poses = [make_pose(*tip, q) for tip, q in tips]
+    return m
+
+
+def test_port_targets_topic_gives_tool_base_targets_with_reasons(ros_node, suite):
+    from trocar_msgs.msg import PortTargets, ToolBaseTargets
+
+    node, executor = ros_node
+    rng = np.random.default_rng(2)
+    rcm = (0.18, 0.0, 1.07)
+    tips = endoscope_targets(rcm, rng, 20)
+    # Bad targets: NaN, an off-axis view (the scope does not look from the RCM), too deep, a zero quaternion.
+    bad = [
+        ((math.nan, 0.0, 0.9), np.array([0, 0, 0, 1.0])),
+        ((0.3, 0.1, 0.9), np.array([0, 0, 0, 1.0])),
+        ((0.18, 0.0, 1.07 - 0.45), matrix_to_quat(np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]]))),
+        ((0.18, 0.0, 0.9), np.array([0, 0, 0, 0.0])),
+    ]
+    got = []
+    sub = node.create_subscription(ToolBaseTargets, "/port_planner/tool_base_targets", got.append, RELIABLE)
+    pub = node.create_publisher(PortTargets, "/port_planner/port_targets", RELIABLE)
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0, 20)
+        msg = port_targets_msg(2, "endoscope", rcm, tips + bad)
+        pub.publish(msg)
+        assert spin_until(executor, lambda: any(g.port == 2 for g in got), 15), "no ToolBaseTargets"
+        r = next(g for g in got if g.port == 2)
+        assert r.header.frame_id == "world" and r.tool_base_poses.header.frame_id == "world"
+        assert list(r.target_valid) == [True] * 20 + [False] * 4
+        assert len(r.tool_base_poses.poses) == 20 and list(r.target_index) == list(range(20))
+        assert all(x == "" for x in r.target_reason[:20])
+        reasons = list(r.target_reason[20:])
+        assert "non-finite" in reasons[0]
+        assert "misses the RCM" in reasons[1]
+        assert "insertion range" in reasons[2]
+        assert "unit quaternion" in reasons[3]
+        check_tool_bases(r, tips, rcm, "endoscope")
+
+        # Bad messages on the topic: answered with every target invalid and the reason.
+        got.clear()
+        pub.publish(port_targets_msg(7, "scalpel", rcm, tips[:3]))
+        pub.publish(port_targets_msg(8, "endoscope", (math.nan, 0, 1), tips[:2]))
+        pub.publish(port_targets_msg(9, "endoscope", rcm, []))
+        assert spin_until(executor, lambda: {g.port for g in got} >= {7, 8, 9}, 15), [g.port for g in got]
+        by = {g.port: g for g in got}
+        assert list(by[7].target_valid) == [False] * 3 and "unknown tool 'scalpel'" in by[7].target_reason[0]
+        assert list(by[8].target_valid) == [False] * 2 and "rcm" in by[8].target_reason[0]
+        assert len(by[9].target_valid) == 0 and len(by[9].tool_base_poses.poses) == 0
+    finally:
+        node.destroy_publisher(pub)
+        node.destroy_subscription(sub)
+
+
+def plan_tool_base(ros_node, targets, roll_samples=0):
+    from trocar_msgs.srv import PlanToolBase
+
+    node, executor = ros_node
+    client = node.create_client(PlanToolBase, "/port_planner/plan_tool_base")
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        req = PlanToolBase.Request()
+        req.targets, req.roll_samples = targets, roll_samples
+        return call(executor, client, req, timeout=20)
+    finally:
+        node.destroy_client(client)
+
+
+def test_plan_tool_base_service_wristed_tool_and_bad_requests(ros_node, suite):
+    rng = np.random.default_rng(4)
+    rcm = (0.2, -0.05, 1.06)
+    # Tips straight below the RCM, pointing down: every roll sample solves.
+    tips = [((rcm[0], rcm[1], rcm[2] - d), matrix_to_quat(np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])))
+            for d in rng.uniform(0.12, 0.3, 5)]
+    r = plan_tool_base(ros_node, port_targets_msg(1, "wristed", rcm, tips), roll_samples=8)
+    assert r.success, r.message
+    assert list(r.result.target_valid) == [True] * 5
+    assert len(r.result.tool_base_poses.poses) >= 5 * 8
+    assert sorted(set(r.result.target_index)) == list(range(5))
+    check_tool_bases(r.result, tips, rcm, "wristed")
+    # A tip too far beyond the RCM for the insertion range, and one the wrist cannot turn to.
+    far = ((rcm[0], rcm[1], rcm[2] - 0.6), tips[0][1])
+    up = ((rcm[0], rcm[1], rcm[2] - 0.2), matrix_to_quat(np.array([[0, 0, -1.0], [0, 1.0, 0], [1.0, 0, 0]])))
+    r = plan_tool_base(ros_node, port_targets_msg(1, "wristed", rcm, [far, up]))
+    assert r.success and list(r.result.target_valid) == [False, False]
+    assert "insertion range" in r.result.target_reason[0]
+    assert "wrist's reach" in r.result.target_reason[1]
+    cases = [
+        (port_targets_msg(1, "laser", rcm, tips), 0, r"unknown tool 'laser'"),
+        (port_targets_msg(1, "../tools/wristed", rcm, tips), 0, r"not a tool name"),
+        (port_targets_msg(1, "wristed", rcm, []), 0, r"tip_targets is empty"),
+        (port_targets_msg(1, "wristed", (0, math.inf, 1), tips), 0, r"rcm"),
+        (port_targets_msg(1, "wristed", rcm, tips), 1000, r"roll_samples 1000 exceeds the limit of 360"),
+        (port_targets_msg(1, "wristed", rcm, tips * 20), 360, r"limit of 3500 tool-base poses"),
+        (port_targets_msg(1, "wristed", rcm, tips * 1001), 0, r"limit of 5000"),
+    ]
+    for msg, rolls, pattern in cases:
+        r = plan_tool_base(ros_node, msg, roll_samples=rolls)
+        assert not r.success and re.search(pattern, r.message), r.message
+    assert plan_tool_base(ros_node, port_targets_msg(1, "wristed", rcm, tips)).success
+
+
+# ---------------------------------------------------------------------------------------- placement
+
+
+def make_goal(**kw):
+    from trocar_msgs.action import PlanPlacement
+
+    g = PlanPlacement.Goal()
+    for k, v in {**GOAL, **kw}.items():
+        setattr(g, k, v)
+    return g
+
+
+class Client:
+    def __init__(self, ros_node):
+        from trocar_msgs.action import PlanPlacement
+
+        self.node, self.executor = ros_node
+        self.client = ActionClient(self.node, PlanPlacement, "/placement/plan_placement")
+        assert self.client.wait_for_server(timeout_sec=30), "action server not discovered"
+
+    def send(self, goal, feedback=None, attempts=3):
+        for _ in range(attempts):
+            cb = (lambda fb: feedback.append(fb.feedback)) if feedback is not None else None
+            f = self.client.send_goal_async(goal, feedback_callback=cb)
+            if spin_until(self.executor, f.done, 8):
+                return f.result()
+        raise TimeoutError("goal request not answered")
+
+    def result(self, handle, timeout=120):
+        f = handle.get_result_async()
+        assert spin_until(self.executor, f.done, timeout), "no result"
+        return f.result()
+
+    def run(self, goal, feedback=None, timeout=120, retry_busy=60.0):
+        """Send `goal`; while the node reports busy (a previous goal still finishing), retry."""
+        deadline = time.monotonic() + retry_busy
+        while True:
+            h = self.send(goal, feedback)
+            assert h.accepted
+            r = self.result(h, timeout)
+            if r.status == STATUS_ABORTED and r.result.message.startswith("busy") and time.monotonic() < deadline:
+                spin_until(self.executor, lambda: False, 0.5)
+                continue
+            return h, r
+
+    def destroy(self):
+        self.client.destroy()
+
+
+def tf_static(ros_node, want_frames, timeout=20):
+    from tf2_msgs.msg import TFMessage
+
+    node, executor = ros_node
+    got = []
+    sub = node.create_subscription(TFMessage, "/tf_static", got.append, LATCHED)
+    try:
+        frames = lambda: {t.child_frame_id for m in got[-1:] for t in m.transforms}  # noqa: E731
+        assert spin_until(executor, lambda: got and frames() >= set(want_frames), timeout), frames()
+        return {t.child_frame_id: t for t in got[-1].transforms}
+    finally:
+        node.destroy_subscription(sub)
+
+
+def bag_dir_of(result):
+    m = re.search(r"recorded to (\S+)$", result.message)
+    assert m, result.message
+    return Path(m.group(1))
+
+
+@pytest.fixture(scope="module")
+def planned(ros_node, suite):
+    """One successful quick goal: (goal, result, feedback, client-side seconds)."""
+    c = Client(ros_node)
+    try:
+        goal = make_goal()
+        feedback = []
+        t = time.monotonic()
+        _, r = c.run(goal, feedback)
+        seconds = time.monotonic() - t
+        spin_until(c.executor, lambda: len(feedback) >= 3, 5)
+        assert r.status == STATUS_SUCCEEDED, (r.status, r.result.message, suite.log()[-3000:])
+        return goal, r.result, feedback, seconds
+    finally:
+        c.destroy()
+
+
+@needs_placement
+def test_plan_placement_feedback_and_result(planned):
+    goal, result, feedback, seconds = planned
+    assert result.success, result.message
+    assert [p.name for p in result.placements] == ["g1_0", "g1_1"]
+    ports = sorted((pr.port, pr.arm) for p in result.placements for pr in p.ports)
+    assert ports == [(1, "right"), (2, "left"), (3, "right"), (4, "left")]  # cholecystectomy's assignment
+    for p in result.placements:
+        assert p.robot == "g1" and p.base.header.frame_id == "world"
+        q = p.base.pose.orientation
+        assert abs(q.x) < 1e-9 and abs(q.y) < 1e-9 and abs(q.x**2 + q.y**2 + q.z**2 + q.w**2 - 1) < 1e-9
+        assert 0.6 <= p.table_height <= 1.0
+        for side, m in (("left", p.left_mount), ("right", p.right_mount)):
+            assert m.header.frame_id == f"{p.name}/{side}_ee" and m.child_frame_id == f"{p.name}/{side}_tool_base"
+        for pr in p.ports:
+            assert pr.n_targets == goal.n_targets
+            assert 0.0 <= pr.verified_reach <= 1.0 and 0.0 <= pr.predicted_reach <= 1.0
+    # Feedback: phases in order, progress monotone and ending at 1.
+    phases = [f.phase.split()[0] for f in feedback]
+    assert phases[0] == "loading" and "optimising" in phases and phases[-1] == "verifying", phases
+    progress = [f.progress for f in feedback]
+    assert progress == sorted(progress) and progress[-1] == pytest.approx(1.0)
+    assert all(0.0 <= f.best_score <= 1.0 for f in feedback)
+    # The result arrives within the library time plus 10 % (plus a fixed allowance for DDS and
+    # the feedback-subscription wait of the node).
+    print(f"placement goal: client {seconds:.3f} s, library {result.elapsed_s:.3f} s")
+    assert seconds <= 1.1 * result.elapsed_s + 4.0
+
+
+@needs_placement
+def test_tf_static_carries_the_placed_frames(ros_node, planned):
+    _, result, _, _ = planned
+    frames = tf_static(ros_node, ["g1_0/pelvis", "g1_1/pelvis", "g1_0/left_tool_base", "g1_1/right_tool_base"])
+    for p in result.placements:
+        t = frames[f"{p.name}/pelvis"]
+        assert t.header.frame_id == "world"
+        tr, pose = t.transform, p.base.pose
+        assert (tr.translation.x, tr.translation.y, tr.translation.z) == pytest.approx(
+            (pose.position.x, pose.position.y, pose.position.z))
+        assert (tr.rotation.z, tr.rotation.w) == pytest.approx((pose.orientation.z, pose.orientation.w))
+        for side in ("left", "right"):
+            assert frames[f"{p.name}/{side}_tool_base"].header.frame_id == f"{p.name}/pelvis"
+
+
+@needs_placement
+def test_placements_are_latched_per_humanoid(ros_node, planned):
+    from trocar_msgs.msg import HumanoidPlacement
+
+    node, executor = ros_node
+    _, result, _, _ = planned
+    for p in result.placements:
+        got = []
+        sub = node.create_subscription(HumanoidPlacement, f"/placement/placements/{p.name}", got.append, LATCHED)
+        try:
+            assert spin_until(executor, lambda: got, 20), p.name
+            problems = diff(to_plain(p), to_plain(got[-1]))
+            assert not problems, problems
+        finally:
+            node.destroy_subscription(sub)
+
+
+@needs_placement
+def test_recorded_bag_decodes_to_the_same_values(planned):
+    """The run's rosbag2 bag, read with two independent readers (mcap-ros2-support, rosbags)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    goal, result, feedback, _ = planned
+    bag = bag_dir_of(result)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    want = {
+        "/placement/plan_placement/goal": "trocar_msgs/action/PlanPlacement_Goal",
+        "/placement/plan_placement/feedback": "trocar_msgs/action/PlanPlacement_Feedback",
+        "/placement/plan_placement/result": "trocar_msgs/action/PlanPlacement_Result",
+        "/placement/plan_placement/inputs/port_1": "trocar_msgs/msg/PortTargets",
+        "/placement/placements/g1_0": "trocar_msgs/msg/HumanoidPlacement",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+    }
+    for name, ty in want.items():
+        assert topics[name]["topic_metadata"]["type"] == ty, name
+    mcap_file = bag / meta["relative_file_paths"][0]
+
+    decoded = {}
+    with open(mcap_file, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        header = reader.get_header()
+        assert header.profile == "ros2"
+        for schema, channel, _, msg in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            decoded.setdefault(channel.topic, []).append(msg)
+        assert reader.get_summary().statistics.message_count == meta["message_count"]
+
+    def plain_ns(v):  # mcap_ros2 decodes to objects with __slots__
+        if hasattr(v, "__slots__") and not isinstance(v, (str, bytes, int, float)):
+            return {k: plain_ns(getattr(v, k)) for k in v.__slots__}
+        if isinstance(v, (list, tuple)):
+            return [plain_ns(x) for x in v]
+        if isinstance(v, bytes):
+            return list(v)
+        return v
+
+    res = plain_ns(decoded["/placement/plan_placement/result"][0])
+    problems = diff(to_plain(result), res)
+    assert not problems, problems
+    problems = diff(to_plain(goal), plain_ns(decoded["/placement/plan_placement/goal"][0]))
+    assert not problems, problems
+    fb = [plain_ns(m) for m in decoded["/placement/plan_placement/feedback"]]
+    received = [to_plain(f) for f in feedback]
+    assert all(r in fb for r in received), "every feedback the client got is in the bag"
+    assert len(decoded["/placement/plan_placement/inputs/port_1"][0].tip_targets.poses) == goal.n_targets
+
+    # rosbags reads the same directory (metadata.yaml + MCAP) with the type definitions from the bag.
+    with AnyReader([bag]) as r:
+        conns = {c.topic: c for c in r.connections}
+        assert conns["/tf_static"].msgtype == "tf2_msgs/msg/TFMessage"
+        seen = {}
+        for conn, _, raw in r.messages(connections=list(conns.values())):
+            seen.setdefault(conn.topic, []).append(r.deserialize(raw, conn.msgtype))
+        assert r.message_count == meta["message_count"]
+    g0 = seen["/placement/placements/g1_0"][0]
+    assert g0.name == "g1_0" and g0.base.pose.position.x == pytest.approx(result.placements[0].base.pose.position.x)
+    assert seen["/placement/plan_placement/result"][0].elapsed_s == result.elapsed_s
+
+
+@needs_placement
+def test_cancel_a_running_goal(ros_node, suite, planned):
+    c = Client(ros_node)
+    try:
+        feedback = []
+        # More targets so the run lasts; the worker is idle after `planned`.
+        deadline = time.monotonic() + 60
+        while True:
+            h = c.send(make_goal(n_targets=3000, seed=9), feedback)
+            assert h.accepted
+            spin_until(c.executor, lambda: feedback, 20)
+            if feedback:
+                break
+            r = c.result(h)
+            assert r.result.message.startswith("busy") and time.monotonic() < deadline, r.result.message
+        t = time.monotonic()
+        cancel = h.cancel_goal_async()
+        assert spin_until(c.executor, cancel.done, 10), "cancel not answered"
+        assert len(cancel.result().goals_canceling) == 1
+        r = c.result(h, timeout=10)
+        assert r.status == STATUS_CANCELED and not r.result.success
+        assert "canceled" in r.result.message
+        print(f"cancel to result {time.monotonic() - t:.3f} s")
+        # Canceling it again: it is terminated.
+        again = h.cancel_goal_async()
+        assert spin_until(c.executor, again.done, 10) and again.result().return_code == 3  # GOAL_TERMINATED
+        # The node recovers: the next goal succeeds (after the worker reaches its checkpoint).
+        _, r = c.run(make_goal(n_targets=10))
+        assert r.status == STATUS_SUCCEEDED, r.result.message
+    finally:
+        c.destroy()
+
+
+@needs_placement
+def test_second_goal_while_busy_is_aborted_with_the_reason(ros_node, suite, planned):
+    c = Client(ros_node)
+    try:
+        fb = []
+        h1 = c.send(make_goal(n_targets=3000, seed=21), fb)
+        assert h1.accepted and spin_until(c.executor, lambda: fb, 20)
+        h2 = c.send(make_goal(n_targets=10))
+        assert h2.accepted
+        r2 = c.result(h2, timeout=10)
+        assert r2.status == STATUS_ABORTED and r2.result.message.startswith("busy"), r2.result.message
+        cancel = h1.cancel_goal_async()
+        assert spin_until(c.executor, cancel.done, 10)
+        assert c.result(h1, timeout=10).status == STATUS_CANCELED
+    finally:
+        c.destroy()
+
+
+@needs_placement
+@pytest.mark.parametrize(
+    "kw, pattern",
+    [
+        (dict(procedure="appendectomy"), r"unknown procedure 'appendectomy'"),
+        (dict(procedure=""), r"procedure is empty"),
+        (dict(procedure="../procedures/cholecystectomy"), r"not a name"),
+        (dict(robots=[]), r"robots is empty.*needs 2"),
+        (dict(robots=["g1"]), r"4 ports, but 1 robot"),
+        (dict(robots=["g1", "nao"]), r"unknown robot 'nao'"),
+        (dict(method="genetic"), r"unknown method 'genetic'"),
+        (dict(n_targets=10**6), r"limit of 20000"),
+    ],
+)
+def test_bad_goals_are_aborted_with_a_reason(ros_node, suite, planned, kw, pattern):
+    c = Client(ros_node)
+    try:
+        _, r = c.run(make_goal(**kw), timeout=60)
+        assert r.status == STATUS_ABORTED and not r.result.success, (r.status, r.result.message)
+        assert re.search(pattern, r.result.message), r.result.message
+    finally:
+        c.destroy()
+
+
+@needs_placement
+def test_bad_explicit_ports_are_aborted_with_a_reason(ros_node, suite, planned):
+    from trocar_msgs.msg import PortSpec
+
+    def spec(**kw):
+        s = PortSpec()
+        s.id, s.tool = 2, "endoscope"
+        for k, v in kw.items():
+            setattr(s, k, v)
+        return s
+
+    nan_tips = port_targets_msg(2, "endoscope", (0, 0, 1), [((math.nan, 0, 0), np.array([0, 0, 0, 1.0]))]).tip_targets
+    cases = [
+        ([spec(id=9)], r"no port 9"),
+        ([spec(tool="wristed")], r"uses tool 'endoscope'"),
+        ([spec(humanoid="g1_1")], r"held by humanoid 'g1_0'"),
+        ([spec(arm="right")], r"held by the left arm"),
+        ([spec(), spec()], r"given twice"),
+        ([spec(tip_targets=nan_tips)], r"tip_targets\[0\].*non-finite"),
+    ]
+    c = Client(ros_node)
+    try:
+        for ports, pattern in cases:
+            _, r = c.run(make_goal(ports=ports), timeout=60)
+            assert r.status == STATUS_ABORTED and re.search(pattern, r.result.message), r.result.message
+    finally:
+        c.destroy()
+
+
+@needs_placement
+def test_explicit_tip_targets_are_used(ros_node, suite, planned):
+    """A goal with explicit endoscope targets at port 2: its reach is evaluated on exactly those."""
+    from trocar_msgs.msg import PortSpec
+
+    rng = np.random.default_rng(8)
+    rcm = (0.18 - 0.0, 0.0, 0.8 + 0.27)  # port 2 of cholecystectomy, roughly (tilted table aside)
+    tips = endoscope_targets(rcm, rng, 25)
+    s = PortSpec()
+    s.id, s.tool, s.humanoid, s.arm = 2, "endoscope", "g1_0", "left"
+    s.rcm.x, s.rcm.y, s.rcm.z = rcm
+    s.tip_targets = port_targets_msg(2, "endoscope", rcm, tips).tip_targets
+    c = Client(ros_node)
+    try:
+        _, r = c.run(make_goal(ports=[s]))
+        assert r.status == STATUS_SUCCEEDED, r.result.message
+        port2 = [pr for p in r.result.placements for pr in p.ports if pr.port == 2][0]
+        assert port2.n_targets == 25
+    finally:
+        c.destroy()
+
+
+@needs_placement
+def test_goal_id_sent_twice_is_rejected(ros_node, suite, planned):
+    from trocar_msgs.action import PlanPlacement
+
+    node, executor = ros_node
+    client = node.create_client(PlanPlacement.Impl.SendGoalService, "/placement/plan_placement/_action/send_goal")
+    try:
+        assert client.wait_for_service(timeout_sec=20)
+        req = PlanPlacement.Impl.SendGoalService.Request()
+        req.goal_id.uuid = np.frombuffer(os.urandom(16), dtype=np.uint8)
+        req.goal = make_goal(procedure="appendectomy")  # aborts at once
+        first = call(executor, client, req)
+        second = call(executor, client, req)
+        assert first.accepted and not second.accepted
+    finally:
+        node.destroy_client(client)
+
+
+CLIENT_THAT_VANISHES = r"""
+import os, sys, time, rclpy
+from rclpy.action import ActionClient
+from trocar_msgs.action import PlanPlacement
+rclpy.init()
+n = rclpy.create_node("vanishing_client")
+c = ActionClient(n, PlanPlacement, "/placement/plan_placement")
+assert c.wait_for_server(timeout_sec=30)
+g = PlanPlacement.Goal()
+g.procedure, g.robots, g.method, g.n_targets, g.seed = "cholecystectomy", ["g1", "g1"], "base-mount", 3000, 77
+fb = []
+f = c.send_goal_async(g, feedback_callback=fb.append)
+t = time.time()
+while time.time() - t < 30 and not fb:
+    rclpy.spin_once(n, timeout_sec=0.05)
+print("accepted" if f.done() and f.result().accepted else "not accepted", len(fb), flush=True)
+os._exit(0)  # gone without canceling, mid-goal
+"""
+
+
+@needs_placement
+def test_a_client_that_disappears_mid_goal_does_not_hang_the_node(ros_node, suite, planned):
+    env = dict(os.environ)
+    out = subprocess.run([sys.executable, "-c", CLIENT_THAT_VANISHES], env=env, capture_output=True, text=True, timeout=90)
+    assert out.returncode == 0 and out.stdout.startswith("accepted"), (out.stdout, out.stderr[-2000:])
+    # Other clients are served meanwhile, by every node.
+    assert query(ros_node, "g1", "left", [make_pose(0.2, 0.2, 0.0)]).success
+    rcm = (0.2, -0.05, 1.06)
+    assert plan_tool_base(ros_node, port_targets_msg(1, "wristed", rcm, [((0.2, -0.05, 0.86), matrix_to_quat(
+        np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])))])).success
+    c = Client(ros_node)
+    try:
+        _, r = c.run(make_goal(n_targets=10), retry_busy=90)
+        assert r.status == STATUS_SUCCEEDED, r.result.message
+    finally:
+        c.destroy()
+
+
+# ------------------------------------------------------------------ names, namespaces, parameters
+
+
+def test_namespace_node_name_remap_and_parameter_override(ros_node, tmp_path):
+    """A second capmap_server: -r __ns, __node, a topic remap and -p overrides are honoured."""
+    from suite import write_params
+
+    node, executor = ros_node
+    binary = node_binary("capmap_server")
+    params = write_params(tmp_path)
+    argv = [
+        str(binary), "--ros-args",
+        "--params-file", str(REPO / "config" / "ros" / "trocar.yaml"),
+        "--params-file", str(REPO / "config" / "ros" / "small_maps.yaml"),
+        "--params-file", str(params),
+        "-r", "__ns:=/or2", "-r", "__node:=maps", "-r", "~/metadata:=/or2/map_list",
+        "-p", "robots:=[h1]", "-p", "markers.enabled:=false",
+    ]
+    log = open(tmp_path / "maps.log", "w")
+    proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        def up():
+            services = {s for s, _ in node.get_service_names_and_types()}
+            return ("maps", "/or2") in node.get_node_names_and_namespaces() and "/or2/maps/query_reachability" in services
+
+        assert spin_until(executor, up, 30), node.get_node_names_and_namespaces()
+        from trocar_msgs.msg import CapabilityMapList
+
+        got = []
+        sub = node.create_subscription(CapabilityMapList, "/or2/map_list", got.append, LATCHED)
+        assert spin_until(executor, lambda: got and got[-1].maps, 30)
+        assert {m.robot for m in got[-1].maps} == {"h1"}
+        node.destroy_subscription(sub)
+        from trocar_msgs.srv import QueryReachability
+
+        client = node.create_client(QueryReachability, "/or2/maps/query_reachability")
+        assert client.wait_for_service(timeout_sec=20)
+        req = QueryReachability.Request()
+        req.robot, req.arm = "g1", "left"
+        req.poses.header.frame_id = "pelvis"
+        req.poses.poses = [make_pose(0.2, 0.2, 0.0)]
+        r = call(executor, client, req)
+        assert not r.success and "serves h1" in r.message
+        node.destroy_client(client)
+    finally:
+        proc.send_signal(2)  # SIGINT, as Ctrl-C
+        try:
+            rc = proc.wait(15)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        log.close()
+    text = (tmp_path / "maps.log").read_text()
+    assert rc == 0 and "[or2.maps]: shutting down" in text, text[-3000:]
+
+
+def test_bad_parameters_stop_the_node_with_a_clear_error(tmp_path):
+    for args, pattern in [
+        (["-p", "grid.voxel:=fine"], r"grid.voxel.*double"),
+        (["-p", "robots:=[]"], r"robots' is empty"),
+        (["--bogus"], r"unknown ROS argument '--bogus'"),
+        (["-p", "grid.rolls:=0"], r"roll bins"),
+    ]:
+        out = subprocess.run(
+            [str(node_binary("capmap_server")), "--ros-args", *args],
+            capture_output=True, text=True, timeout=30, env=dict(os.environ),
+        )
+        assert out.returncode == 1 and re.search(pattern, out.stderr), (args, out.stderr)
