@@ -33,6 +33,10 @@ enum Command {
     /// Surgical procedures: ports, tools, cone task spaces, tool-tip target sampling.
     #[command(subcommand)]
     Procedure(cmd::procedure::ProcedureCmd),
+    /// Place the humanoids of a procedure (base, table height, tool mounts) and verify reach by IK.
+    Place(cmd::place::PlaceArgs),
+    /// Regenerate the reference's Table II on our models; writes report/.
+    Reproduce(cmd::reproduce::ReproduceArgs),
 }
 
 fn main() {
@@ -43,6 +47,8 @@ fn main() {
         Command::Ik(a) => cmd::kin::ik(a),
         Command::Capmap(c) => cmd::capmap::run(c),
         Command::Procedure(c) => cmd::procedure::run(c),
+        Command::Place(a) => cmd::place::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
     };
     if let Err(e) = result {
         // One line: the chain of causes joined.

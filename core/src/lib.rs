@@ -4,5 +4,6 @@
 pub mod capmap;
 pub mod geometry;
 pub mod kinematics;
+pub mod placement;
 pub mod robot;
 pub mod task;

@@ -1,3 +1,5 @@
 pub mod capmap;
 pub mod kin;
+pub mod place;
 pub mod procedure;
+pub mod reproduce;

@@ -7,42 +7,9 @@
 use anyhow::{anyhow, Result};
 use nalgebra::Vector3;
 use plotters::prelude::*;
-use plotters::style::{register_font, FontStyle};
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 use trocar::capmap::CapabilityMap;
-
-const FONT_PATHS: [&str; 5] = [
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/Library/Fonts/Arial.ttf",
-];
-
-/// Whether text can be drawn (a font was found and registered as "sans-serif").
-fn fonts() -> bool {
-    static OK: OnceLock<bool> = OnceLock::new();
-    *OK.get_or_init(|| {
-        for p in FONT_PATHS {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
-        }
-        false
-    })
-}
-
-/// Low (red) → high (blue) for t in [0, 1].
-fn colour(t: f64) -> RGBColor {
-    let t = t.clamp(0.0, 1.0);
-    let c = HSLColor(t * 240.0 / 360.0, 0.85, 0.5);
-    let (r, g, b) = c.rgb();
-    RGBColor(r, g, b)
-}
+use trocar::placement::plot::{colour, fonts};
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("plot: {e}")

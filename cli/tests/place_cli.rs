@@ -1,0 +1,428 @@
+//! `trocar place` and `trocar reproduce`: the JSON contract, bad input, an independent re-evaluation
+//! of a reported reach from scratch, and the reference's qualitative findings on a quick reproduce.
+//!
+//! Quick maps are built once into a cache under the test target directory (`TROCAR_CACHE_DIR`).
+
+use nalgebra::Isometry3;
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::sync::{Mutex, OnceLock};
+use trocar::geometry::iso_xyz_rpy;
+use trocar::kinematics::ik::IkScratch;
+use trocar::kinematics::{
+    fk_all, ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision,
+};
+use trocar::placement::targets::{ConeTargets, TargetGenerator};
+use trocar::robot::{resolve_robot, Robot, Side};
+use trocar::task::base_region::BasePose;
+use trocar::task::procedure::Procedure;
+
+fn cache() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("place-cli-cache")
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trocar"))
+        .args(args)
+        .env("TROCAR_CACHE_DIR", cache())
+        .output()
+        .unwrap()
+}
+
+/// Build the quick maps once (other tests wait), so parallel tests do not all build them.
+fn warm() {
+    static DONE: OnceLock<()> = OnceLock::new();
+    static LOCK: Mutex<()> = Mutex::new(());
+    let _g = LOCK.lock().unwrap();
+    DONE.get_or_init(|| {
+        for r in ["g1", "h1", "h1_2"] {
+            let out = run(&[
+                "place",
+                "--procedure",
+                "inguinal_hernia",
+                "--robots",
+                &format!("{r},{r}"),
+                "--method",
+                "heuristic",
+                "--quick",
+                "--samples",
+                "5",
+                "--json",
+            ]);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+    });
+}
+
+fn json(args: &[&str]) -> Value {
+    warm();
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Exit code 2 with a single-line message containing `needle`.
+fn refused(args: &[&str], needle: &str) {
+    let out = run(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    let last = err.trim_end().lines().last().unwrap_or("");
+    assert!(last.starts_with("trocar: error:"), "{args:?}: '{err}'");
+    assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+}
+
+#[test]
+fn place_json_contract() {
+    let v = json(&[
+        "place",
+        "--procedure",
+        "cholecystectomy",
+        "--robots",
+        "h1_2,h1_2",
+        "--method",
+        "base-mount",
+        "--quick",
+        "--samples",
+        "60",
+        "--json",
+    ]);
+    assert_eq!(v["status"], "feasible");
+    assert_eq!(v["method"], "base-mount");
+    let h = v["table_height"].as_f64().unwrap();
+    assert!((0.6..=1.0).contains(&h));
+    let humanoids = v["humanoids"].as_array().unwrap();
+    assert_eq!(humanoids.len(), 2);
+    let mut ports = Vec::new();
+    for hu in humanoids {
+        for k in ["x", "y", "z", "yaw"] {
+            assert!(hu["base"][k].as_f64().unwrap().is_finite());
+        }
+        for side in ["left", "right"] {
+            let m = &hu["mounts"][side];
+            assert_eq!(m["rpy"].as_array().unwrap().len(), 3);
+            assert_eq!(m["translation"].as_array().unwrap().len(), 3);
+            for a in m["rpy_deg"].as_array().unwrap() {
+                assert!(a.as_f64().unwrap().abs() <= 30.0 + 1e-9);
+            }
+        }
+        for p in hu["ports"].as_array().unwrap() {
+            let reach = p["reach"].as_f64().unwrap();
+            let pred = p["predicted"].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&reach) && (0.0..=1.0).contains(&pred));
+            assert_eq!(p["samples"], 60);
+            ports.push(p["port"].as_u64().unwrap());
+        }
+    }
+    ports.sort();
+    assert_eq!(ports, vec![1, 2, 3, 4]);
+    assert_eq!(v["evaluation"]["tolerance"]["position_m"], 0.001);
+    assert_eq!(v["evaluation"]["tolerance"]["angle_deg"], 1.0);
+}
+
+#[test]
+fn bad_input_is_refused_with_one_line() {
+    refused(
+        &["place", "--procedure", "appendectomy", "--robots", "g1,g1"],
+        "unknown procedure 'appendectomy'",
+    );
+    refused(
+        &[
+            "place",
+            "--procedure",
+            "cholecystectomy",
+            "--robots",
+            "g1,r2d2",
+        ],
+        "unknown robot 'r2d2'",
+    );
+    refused(
+        &["place", "--procedure", "cholecystectomy", "--robots", "g1"],
+        "has 4 ports, but 1 robot(s) have only 2 arms",
+    );
+    refused(
+        &[
+            "place",
+            "--procedure",
+            "cholecystectomy",
+            "--robots",
+            "g1,g1,g1",
+        ],
+        "2 humanoid(s), but 3 robot(s)",
+    );
+    refused(
+        &[
+            "place",
+            "--procedure",
+            "cholecystectomy",
+            "--robots",
+            "g1,g1",
+            "--method",
+            "teleport",
+        ],
+        "unknown method 'teleport'",
+    );
+    // A procedure whose room leaves no floor beside the table.
+    let src = trocar::task::procedure::resolve_procedure("cholecystectomy").unwrap();
+    let text = std::fs::read_to_string(&src)
+        .unwrap()
+        .replace("x: [-3.0, 3.0]", "x: [-1.0, 1.0]")
+        .replace("y: [-2.5, 2.5]", "y: [-0.4, 0.4]")
+        .replace(
+            "tool: wristed",
+            &format!(
+                "tool: {}",
+                trocar::task::tool::resolve_tool("wristed", None)
+                    .unwrap()
+                    .display()
+            ),
+        )
+        .replace(
+            "tool: endoscope",
+            &format!(
+                "tool: {}",
+                trocar::task::tool::resolve_tool("endoscope", None)
+                    .unwrap()
+                    .display()
+            ),
+        );
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("tight.yaml");
+    std::fs::write(&p, text).unwrap();
+    warm();
+    refused(
+        &[
+            "place",
+            "--procedure",
+            p.to_str().unwrap(),
+            "--robots",
+            "g1,g1",
+            "--quick",
+            "--samples",
+            "5",
+        ],
+        "empty admissible base region",
+    );
+}
+
+/// Fresh IK (random restarts only, no map) for the first `n` targets of a port at a placement.
+fn fresh_rate(
+    robot: &Robot,
+    side: Side,
+    world_from_base: &Isometry3<f64>,
+    ee_from_t0: &Isometry3<f64>,
+    targets: &[trocar::placement::targets::Target],
+    shift: f64,
+    n: usize,
+) -> f64 {
+    let arm = robot.arm(side);
+    let coll = SelfCollision::new(robot, side);
+    let base_from_world = world_from_base.inverse();
+    let t0_from_ee = ee_from_t0.inverse();
+    let hits: usize = std::thread::scope(|s| {
+        let chunks: Vec<_> = targets[..n].chunks(n.div_ceil(2)).collect();
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .enumerate()
+            .map(|(ci, chunk)| {
+                let (arm, coll) = (arm.clone(), &coll);
+                s.spawn(move || {
+                    let mut scratch = IkScratch::new(&arm);
+                    let mut fk = ArmScratch::new(&arm);
+                    let mut cs = CollisionScratch::default();
+                    let mut hits = 0;
+                    for (i, t) in chunk.iter().enumerate() {
+                        let reached = t.world_from_t0.iter().enumerate().any(|(k, t0)| {
+                            let mut w = *t0;
+                            w.translation.vector.z += shift;
+                            let pose = base_from_world * w * t0_from_ee;
+                            let opts = IkOptions {
+                                max_attempts: 32,
+                                max_iterations: 100,
+                                position_tolerance: 1e-3,
+                                angle_tolerance: 1f64.to_radians(),
+                                seed: (ci * 100_000 + i * 64 + k) as u64 ^ 0xabcd,
+                                ..IkOptions::default()
+                            };
+                            let mut accept = |q: &[f64]| {
+                                fk_all(&arm, &mut fk, q);
+                                !coll.check(&fk, &mut cs)
+                            };
+                            !ik(
+                                &arm,
+                                &mut scratch,
+                                &IkTarget::Pose(pose),
+                                &opts,
+                                &[],
+                                &mut accept,
+                            )
+                            .solutions
+                            .is_empty()
+                        });
+                        hits += usize::from(reached);
+                    }
+                    hits
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).sum()
+    });
+    hits as f64 / n as f64
+}
+
+#[test]
+fn reported_reach_agrees_with_a_fresh_ik_re_evaluation() {
+    const N: usize = 500;
+    let seed = 3;
+    let v = json(&[
+        "place",
+        "--procedure",
+        "cholecystectomy",
+        "--robots",
+        "h1_2,h1_2",
+        "--method",
+        "base-mount",
+        "--quick",
+        "--samples",
+        "500",
+        "--seed",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(v["status"], "feasible");
+    let robot = Robot::load(&resolve_robot("h1_2").unwrap()).unwrap();
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    // The same evaluation targets as `trocar place --samples 500 --seed 3`.
+    let eval = ConeTargets::default().generate(&p, N, seed).unwrap();
+    let h = v["table_height"].as_f64().unwrap();
+    for hu in v["humanoids"].as_array().unwrap() {
+        let b = &hu["base"];
+        let base = BasePose {
+            x: b["x"].as_f64().unwrap(),
+            y: b["y"].as_f64().unwrap(),
+            z: b["z"].as_f64().unwrap(),
+            yaw: b["yaw"].as_f64().unwrap(),
+        };
+        for port in hu["ports"].as_array().unwrap() {
+            let id = port["port"].as_u64().unwrap() as usize;
+            let side: Side = port["arm"].as_str().unwrap().parse().unwrap();
+            let m = &hu["mounts"][side.name()];
+            let rpy: Vec<f64> = m["rpy"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let t: Vec<f64> = m["translation"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            let ee_from_t0 = iso_xyz_rpy([t[0], t[1], t[2]], [rpy[0], rpy[1], rpy[2]]);
+            let targets = &eval.port(id).unwrap().targets;
+            let fresh = fresh_rate(
+                &robot,
+                side,
+                &base.world_from_base(),
+                &ee_from_t0,
+                targets,
+                h - eval.h0,
+                N,
+            );
+            let reported = port["reach"].as_f64().unwrap();
+            assert!(
+                (fresh - reported).abs() <= 0.03,
+                "port {id}: reported {reported:.3}, fresh IK {fresh:.3}"
+            );
+        }
+    }
+}
+
+#[test]
+fn quick_reproduce_writes_the_report_and_shows_the_findings() {
+    warm();
+    let dir = tempfile::tempdir().unwrap();
+    let out = run(&[
+        "reproduce",
+        "--quick",
+        "--samples",
+        "120",
+        "--procedures",
+        "inguinal_hernia",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["table.md", "comparison.md", "table.json"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+    let figs = std::fs::read_dir(dir.path().join("figures"))
+        .unwrap()
+        .count();
+    assert_eq!(figs, 3 * 2, "a Base+Mount and an exact figure per robot");
+    let md = std::fs::read_to_string(dir.path().join("table.md")).unwrap();
+    assert!(md.contains("Optimize Base+Mount") && md.contains("Workspace volume"));
+    let v: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("table.json")).unwrap())
+            .unwrap();
+    let cells = v["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 3 * 4);
+    // Mean IK-verified reach per robot over the three reference methods: H1 far below the others.
+    let mean = |robot: &str| {
+        let r: Vec<f64> = cells
+            .iter()
+            .filter(|c| c["robot"] == robot && c["method"] != "exact")
+            .flat_map(|c| {
+                c["reach"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| r["rate"].as_f64().unwrap())
+            })
+            .collect();
+        r.iter().sum::<f64>() / r.len().max(1) as f64
+    };
+    let (g1, h1, h12) = (mean("g1"), mean("h1"), mean("h1_2"));
+    assert!(
+        h1 < 0.5 * g1 && h1 < 0.5 * h12,
+        "g1 {g1:.3} h1 {h1:.3} h1_2 {h12:.3}"
+    );
+    // Base+Mount ≥ Base on most ports.
+    let rate = |robot: &str, method: &str, port: u64| {
+        cells
+            .iter()
+            .find(|c| c["robot"] == robot && c["method"] == method)
+            .and_then(|c| {
+                c["reach"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .find(|r| r["port"] == port)
+                    .map(|r| r["rate"].as_f64().unwrap())
+            })
+    };
+    let (mut ge, mut n) = (0, 0);
+    for robot in ["g1", "h1", "h1_2"] {
+        for port in 1..=3 {
+            if let (Some(a), Some(b)) = (rate(robot, "base-mount", port), rate(robot, "base", port))
+            {
+                n += 1;
+                ge += usize::from(a >= b - 0.01);
+            }
+        }
+    }
+    assert!(2 * ge > n, "Base+Mount ≥ Base on {ge} of {n} ports");
+}

@@ -1,0 +1,611 @@
+//! IK-verified reach (reference Sec. IV-C): the reach rate of a port is the fraction of its sampled
+//! tool-tip targets for which IK finds at least one self-collision-free arm configuration at the
+//! chosen base and mount, over any of the target's RCM-compliant tool-base candidates.
+//!
+//! Per target: each candidate's end-effector pose ᴮT_E = (ᵂT_B)⁻¹ · ᵂT_t0 · (ᴱT_t0)⁻¹ is looked up in
+//! the capability map, and IK gets a budget of `attempts` starts for the target:
+//! 1. candidates in reachable bins, most configurations first: the bin's representative
+//!    configuration and the voxel's other representatives as seeds (up to `max_seeds`);
+//! 2. the rest of the budget as random starts, one per candidate in turn (map-reachable candidates
+//!    first, then the others), until the budget is spent;
+//!
+//! candidates farther from the shoulder than the arm's reach bound are never reachable and skipped.
+//! 3. a second pass over the targets that failed, seeded with the solutions the first pass found
+//!    for other targets of the port in the same map bin, then the same voxel (up to
+//!    `neighbour_seeds` per candidate, `neighbour_attempts` starts per target) — neighbours'
+//!    solutions are much better seeds than a coarse map's representatives.
+//!
+//! Reached targets cost a few LM iterations; failures cost the budget, whose starts stop early when
+//! LM stalls. Converged means position error ≤ `position_tolerance` and orientation error ≤
+//! `angle_tolerance_deg` (defaults 1 mm, 1°). Targets run on rayon's threads; every random draw
+//! derives from the seed and the target index, so the result is deterministic.
+//!
+//! The map also gives the **predicted** reach: the fraction of targets with a candidate in a
+//! reachable bin.
+
+use super::mount::Mount;
+use super::targets::{PortTargets, TaskTargets};
+use super::ArmModel;
+use crate::kinematics::ik::IkScratch;
+use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
+use crate::robot::Side;
+use nalgebra::Isometry3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Budgets and tolerances of the evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalOptions {
+    /// Tool-tip targets per port (reference: N = 10⁴).
+    pub samples: usize,
+    /// IK position tolerance (m).
+    pub position_tolerance: f64,
+    /// IK orientation tolerance (deg).
+    pub angle_tolerance_deg: f64,
+    /// LM iterations per start.
+    pub max_iterations: usize,
+    /// Map seeds per map-reachable candidate (the bin's representative first).
+    pub max_seeds: usize,
+    /// IK starts per target in all (seeded and random).
+    pub attempts: usize,
+    /// Second pass: seeds per candidate from other targets' solutions in the same bin / voxel.
+    pub neighbour_seeds: usize,
+    /// Second pass: starts per failed target.
+    pub neighbour_attempts: usize,
+    /// Number of neighbour passes (each banks the solutions of the previous ones).
+    pub neighbour_passes: usize,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            samples: 10_000,
+            position_tolerance: 1e-3,
+            angle_tolerance_deg: 1.0,
+            max_iterations: 60,
+            max_seeds: 3,
+            attempts: 96,
+            neighbour_seeds: 2,
+            neighbour_attempts: 12,
+            neighbour_passes: 2,
+        }
+    }
+}
+
+/// Per-thread buffers of an IK solver.
+pub struct SolverScratch {
+    ik: IkScratch,
+    fk: ArmScratch,
+    cs: CollisionScratch,
+}
+
+impl SolverScratch {
+    pub fn new(arm: &ArmModel) -> SolverScratch {
+        SolverScratch {
+            ik: IkScratch::new(&arm.chain),
+            fk: ArmScratch::new(&arm.chain),
+            cs: CollisionScratch::default(),
+        }
+    }
+}
+
+/// An IK solver for evaluation (REACH-style seam).
+pub trait IkSolver: Sync {
+    /// A self-collision-free configuration of `arm` reaching `base_from_ee`, trying `seeds` first,
+    /// then random starts, `attempts` starts in all; random draws from `seed`.
+    fn solve(
+        &self,
+        arm: &ArmModel,
+        base_from_ee: &Isometry3<f64>,
+        seeds: &[Vec<f64>],
+        attempts: usize,
+        seed: u64,
+        scratch: &mut SolverScratch,
+    ) -> Option<Vec<f64>>;
+}
+
+/// Levenberg–Marquardt IK of [`crate::kinematics::ik`] with the self-collision check as the accept filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LmIk {
+    pub opts: IkOptions,
+}
+
+impl LmIk {
+    /// Tolerances and iterations from the evaluation options.
+    pub fn from_eval(o: &EvalOptions) -> LmIk {
+        LmIk {
+            opts: IkOptions {
+                max_solutions: 1,
+                max_attempts: 1,
+                max_iterations: o.max_iterations,
+                position_tolerance: o.position_tolerance,
+                angle_tolerance: o.angle_tolerance_deg.to_radians(),
+                ..IkOptions::default()
+            },
+        }
+    }
+}
+
+impl IkSolver for LmIk {
+    fn solve(
+        &self,
+        arm: &ArmModel,
+        base_from_ee: &Isometry3<f64>,
+        seeds: &[Vec<f64>],
+        attempts: usize,
+        seed: u64,
+        s: &mut SolverScratch,
+    ) -> Option<Vec<f64>> {
+        if attempts == 0 {
+            return None;
+        }
+        let opts = IkOptions {
+            max_attempts: attempts,
+            seed,
+            ..self.opts.clone()
+        };
+        let seed_refs: Vec<&[f64]> = seeds.iter().map(|q| q.as_slice()).collect();
+        let (fk, cs) = (&mut s.fk, &mut s.cs);
+        let chain = &arm.chain;
+        let coll = &arm.collision;
+        let mut accept = |q: &[f64]| {
+            fk_all(chain, fk, q);
+            !coll.check(fk, cs)
+        };
+        let out = ik(
+            chain,
+            &mut s.ik,
+            &IkTarget::Pose(*base_from_ee),
+            &opts,
+            &seed_refs,
+            &mut accept,
+        );
+        out.solutions.into_iter().next().map(|s| s.q)
+    }
+}
+
+/// Reach of one port at one placement.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PortReach {
+    pub port: usize,
+    pub humanoid: usize,
+    pub arm: Side,
+    pub samples: usize,
+    /// Targets with an IK solution.
+    pub reached: usize,
+    /// reached / samples.
+    pub rate: f64,
+    /// Fraction of targets with a candidate in a reachable map bin.
+    pub predicted: f64,
+    /// IK starts spent.
+    pub ik_attempts: u64,
+    pub seconds: f64,
+}
+
+/// Evaluates the reach of a port at a placement (REACH-style seam).
+pub trait Evaluator: Sync {
+    fn evaluate_port(
+        &self,
+        arm: &ArmModel,
+        world_from_base: &Isometry3<f64>,
+        mount: &Mount,
+        port: &PortTargets,
+        targets: &TaskTargets,
+        table_height: f64,
+    ) -> PortReach;
+}
+
+/// The evaluator of the module docs.
+pub struct IkEvaluator<S: IkSolver> {
+    pub solver: S,
+    pub opts: EvalOptions,
+    pub seed: u64,
+}
+
+impl IkEvaluator<LmIk> {
+    pub fn new(opts: EvalOptions, seed: u64) -> Self {
+        IkEvaluator {
+            solver: LmIk::from_eval(&opts),
+            opts,
+            seed,
+        }
+    }
+}
+
+/// Per-target random stream.
+pub fn target_seed(seed: u64, port: usize, index: usize) -> u64 {
+    super::targets::port_seed(
+        seed ^ (index as u64).wrapping_mul(0xd6e8_feb8_6659_fd93),
+        port,
+    )
+}
+
+/// One candidate of a target, as seen by the map.
+struct Cand {
+    pose: Isometry3<f64>,
+    count: u8,
+    compact: Option<usize>,
+    bin: Option<crate::capmap::Bin>,
+}
+
+/// Map view of every candidate of a target: ᴮT_E and its lookup; None when beyond the reach bound.
+fn candidates(
+    arm: &ArmModel,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+    shift: f64,
+    world_from_t0: &[Isometry3<f64>],
+) -> Vec<Cand> {
+    let shoulder = arm.chain.shoulder();
+    let reach = arm.reach_bound() + 1e-3;
+    world_from_t0
+        .iter()
+        .filter_map(|t0| {
+            let mut w = *t0;
+            w.translation.vector.z += shift;
+            let pose = base_from_world * w * t0_from_ee;
+            if (pose.translation.vector - shoulder).norm() > reach {
+                return None;
+            }
+            let l = arm.lookup(&Frame::from_iso(&pose));
+            Some(Cand {
+                pose,
+                count: l.count,
+                compact: l.compact,
+                bin: l.bin,
+            })
+        })
+        .collect()
+}
+
+/// Whether any candidate of the map predicts the target reachable.
+pub fn predicted_reachable(
+    arm: &ArmModel,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+    shift: f64,
+    world_from_t0: &[Isometry3<f64>],
+) -> bool {
+    candidates(arm, base_from_world, t0_from_ee, shift, world_from_t0)
+        .iter()
+        .any(|c| c.count > 0)
+}
+
+impl<S: IkSolver> IkEvaluator<S> {
+    /// IK for one target: (Some(q) when reached, map-predicted reachable, starts spent).
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve_target(
+        &self,
+        arm: &ArmModel,
+        base_from_world: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        shift: f64,
+        world_from_t0: &[Isometry3<f64>],
+        seed: u64,
+        scratch: &mut SolverScratch,
+    ) -> (Option<Vec<f64>>, bool, u64) {
+        let o = &self.opts;
+        let mut cands = candidates(arm, base_from_world, t0_from_ee, shift, world_from_t0);
+        let predicted = cands.iter().any(|c| c.count > 0);
+        // Best map reachability first (stable: candidate order breaks ties).
+        cands.sort_by_key(|c| (std::cmp::Reverse(c.count), c.compact.is_none()));
+        let budget = o.attempts as u64;
+        let mut spent = 0u64;
+        // 1. Map seeds of the map-reachable candidates (several), then of the candidates whose bin
+        //    is unreachable in a voxel with reachable bins (the voxel's representative for the
+        //    candidate's approach, one each).
+        for pass in 0..2 {
+            for (ci, c) in cands.iter().enumerate() {
+                if spent >= budget {
+                    break;
+                }
+                let reachable = c.count > 0;
+                if reachable != (pass == 0) {
+                    continue;
+                }
+                let mut seeds: Vec<Vec<f64>> = Vec::new();
+                if let Some(q) = c.bin.and_then(|b| arm.representative(b)) {
+                    seeds.push(q);
+                }
+                if reachable {
+                    if let Some(cv) = c.compact {
+                        for q in arm.voxel_representatives(cv) {
+                            if seeds.len() >= o.max_seeds {
+                                break;
+                            }
+                            if !seeds.contains(&q) {
+                                seeds.push(q);
+                            }
+                        }
+                    }
+                }
+                seeds.truncate(o.max_seeds.max(1).min((budget - spent) as usize));
+                if seeds.is_empty() {
+                    continue;
+                }
+                spent += seeds.len() as u64;
+                let s = seed ^ (ci as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+                if let Some(q) = self
+                    .solver
+                    .solve(arm, &c.pose, &seeds, seeds.len(), s, scratch)
+                {
+                    return (Some(q), predicted, spent);
+                }
+            }
+        }
+        // 2. Random starts, one per candidate in turn.
+        let mut round = 0u64;
+        while spent < budget && !cands.is_empty() {
+            for (ci, c) in cands.iter().enumerate() {
+                if spent >= budget {
+                    break;
+                }
+                spent += 1;
+                let s = seed
+                    ^ (ci as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+                    ^ (round + 1).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                if let Some(q) = self.solver.solve(arm, &c.pose, &[], 1, s, scratch) {
+                    return (Some(q), predicted, spent);
+                }
+            }
+            round += 1;
+        }
+        (None, predicted, spent)
+    }
+}
+
+/// A solved target: the map bin and voxel of the candidate it reached, and the configuration.
+type Hit = Option<(Option<crate::capmap::Bin>, Option<usize>, Vec<f64>)>;
+
+/// Solutions of the first pass by the map bin and voxel of the candidate they reached.
+#[derive(Default)]
+struct SeedBank {
+    by_bin: std::collections::HashMap<crate::capmap::Bin, Vec<Vec<f64>>>,
+    by_voxel: std::collections::HashMap<usize, Vec<Vec<f64>>>,
+}
+
+const BANK_PER_KEY: usize = 4;
+
+impl SeedBank {
+    fn add(&mut self, bin: Option<crate::capmap::Bin>, voxel: Option<usize>, q: &[f64]) {
+        if let Some(b) = bin {
+            let v = self.by_bin.entry(b).or_default();
+            if v.len() < BANK_PER_KEY {
+                v.push(q.to_vec());
+            }
+        }
+        if let Some(c) = voxel {
+            let v = self.by_voxel.entry(c).or_default();
+            if v.len() < BANK_PER_KEY {
+                v.push(q.to_vec());
+            }
+        }
+    }
+}
+
+impl<S: IkSolver> IkEvaluator<S> {
+    /// Second pass for a failed target: seeds from the bank.
+    #[allow(clippy::too_many_arguments)]
+    fn retry_target(
+        &self,
+        arm: &ArmModel,
+        base_from_world: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        shift: f64,
+        world_from_t0: &[Isometry3<f64>],
+        bank: &SeedBank,
+        seed: u64,
+        scratch: &mut SolverScratch,
+    ) -> (Hit, u64) {
+        let o = &self.opts;
+        let mut cands = candidates(arm, base_from_world, t0_from_ee, shift, world_from_t0);
+        cands.sort_by_key(|c| (std::cmp::Reverse(c.count), c.compact.is_none()));
+        let budget = o.neighbour_attempts as u64;
+        let mut spent = 0u64;
+        for (ci, c) in cands.iter().enumerate() {
+            if spent >= budget {
+                break;
+            }
+            let mut seeds: Vec<Vec<f64>> = Vec::new();
+            let from_bin = c.bin.and_then(|b| bank.by_bin.get(&b));
+            let from_voxel = c.compact.and_then(|v| bank.by_voxel.get(&v));
+            for q in from_bin
+                .into_iter()
+                .flatten()
+                .chain(from_voxel.into_iter().flatten())
+            {
+                if seeds.len() >= o.neighbour_seeds {
+                    break;
+                }
+                if !seeds.contains(q) {
+                    seeds.push(q.clone());
+                }
+            }
+            seeds.truncate((budget - spent) as usize);
+            if seeds.is_empty() {
+                continue;
+            }
+            spent += seeds.len() as u64;
+            let s = seed ^ 0x2bd5 ^ (ci as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+            if let Some(q) = self
+                .solver
+                .solve(arm, &c.pose, &seeds, seeds.len(), s, scratch)
+            {
+                return (Some((c.bin, c.compact, q)), spent);
+            }
+        }
+        (None, spent)
+    }
+}
+
+impl<S: IkSolver> Evaluator for IkEvaluator<S> {
+    fn evaluate_port(
+        &self,
+        arm: &ArmModel,
+        world_from_base: &Isometry3<f64>,
+        mount: &Mount,
+        port: &PortTargets,
+        targets: &TaskTargets,
+        table_height: f64,
+    ) -> PortReach {
+        let t = Instant::now();
+        let base_from_world = world_from_base.inverse();
+        let t0_from_ee = mount.t0_from_ee();
+        let shift = table_height - targets.h0;
+        let n = port.targets.len().min(self.opts.samples);
+        // Pass 1: map seeds and random starts. Keeps which candidate was solved, for the bank.
+        let first: Vec<(Hit, bool, u64)> = port.targets[..n]
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || SolverScratch::new(arm),
+                |scratch, (i, target)| {
+                    let (q, predicted, spent) = self.solve_target(
+                        arm,
+                        &base_from_world,
+                        &t0_from_ee,
+                        shift,
+                        &target.world_from_t0,
+                        target_seed(self.seed, port.port, i),
+                        scratch,
+                    );
+                    let hit = q.map(|q| {
+                        // The bin and voxel of the candidate this q reaches.
+                        let mut fk = crate::kinematics::ArmScratch::new(&arm.chain);
+                        let f = fk_all(&arm.chain, &mut fk, &q);
+                        let l = arm.lookup(&f);
+                        (l.bin, l.compact, q)
+                    });
+                    (hit, predicted, spent)
+                },
+            )
+            .collect();
+        let mut bank = SeedBank::default();
+        for (hit, _, _) in &first {
+            if let Some((b, v, q)) = hit {
+                bank.add(*b, *v, q);
+            }
+        }
+        // Passes 2..: failed targets, seeded from the bank of every earlier success.
+        let mut solved: Vec<bool> = first.iter().map(|r| r.0.is_some()).collect();
+        let mut spent: u64 = first.iter().map(|r| r.2).sum();
+        for pass in 0..self.opts.neighbour_passes {
+            if self.opts.neighbour_attempts == 0 || bank.by_voxel.is_empty() {
+                break;
+            }
+            let more: Vec<(Hit, u64)> = port.targets[..n]
+                .par_iter()
+                .enumerate()
+                .map_init(
+                    || SolverScratch::new(arm),
+                    |scratch, (i, target)| {
+                        if solved[i] {
+                            return (None, 0);
+                        }
+                        let seed = target_seed(self.seed, port.port, i) ^ (pass as u64 + 1);
+                        self.retry_target(
+                            arm,
+                            &base_from_world,
+                            &t0_from_ee,
+                            shift,
+                            &target.world_from_t0,
+                            &bank,
+                            seed,
+                            scratch,
+                        )
+                    },
+                )
+                .collect();
+            let mut new = 0;
+            for (i, (hit, s)) in more.into_iter().enumerate() {
+                spent += s;
+                if let Some((b, v, q)) = hit {
+                    solved[i] = true;
+                    bank.add(b, v, &q);
+                    new += 1;
+                }
+            }
+            if new == 0 {
+                break;
+            }
+        }
+        let reached = solved.iter().filter(|&&x| x).count();
+        let predicted = first.iter().filter(|r| r.1).count();
+        PortReach {
+            port: port.port,
+            humanoid: port.humanoid,
+            arm: port.arm,
+            samples: n,
+            reached,
+            rate: if n > 0 {
+                reached as f64 / n as f64
+            } else {
+                0.0
+            },
+            predicted: if n > 0 {
+                predicted as f64 / n as f64
+            } else {
+                0.0
+            },
+            ik_attempts: spent,
+            seconds: t.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+/// Independent check of a reach rate: IK from scratch (no map: `attempts` random starts for every
+/// tool-base candidate within the reach bound, default tolerances of `opts`) on the first `n`
+/// targets of `port`. Slow; for tests and audits.
+#[allow(clippy::too_many_arguments)]
+pub fn fresh_reach(
+    arm: &ArmModel,
+    world_from_base: &Isometry3<f64>,
+    mount: &Mount,
+    port: &PortTargets,
+    targets: &TaskTargets,
+    table_height: f64,
+    n: usize,
+    attempts: usize,
+    opts: &EvalOptions,
+    seed: u64,
+) -> f64 {
+    let solver = LmIk::from_eval(opts);
+    let base_from_world = world_from_base.inverse();
+    let t0_from_ee = mount.t0_from_ee();
+    let shift = table_height - targets.h0;
+    let shoulder = arm.chain.shoulder();
+    let reach = arm.reach_bound() + 1e-3;
+    let n = n.min(port.targets.len());
+    let hits: usize = port.targets[..n]
+        .par_iter()
+        .enumerate()
+        .map_init(
+            || SolverScratch::new(arm),
+            |scratch, (i, t)| {
+                for (ci, t0) in t.world_from_t0.iter().enumerate() {
+                    let mut w = *t0;
+                    w.translation.vector.z += shift;
+                    let pose = base_from_world * w * t0_from_ee;
+                    if (pose.translation.vector - shoulder).norm() > reach {
+                        continue;
+                    }
+                    let s = target_seed(seed ^ 0xf2e5, port.port, i) ^ ci as u64;
+                    if solver
+                        .solve(arm, &pose, &[], attempts, s, scratch)
+                        .is_some()
+                    {
+                        return 1;
+                    }
+                }
+                0
+            },
+        )
+        .sum();
+    if n == 0 {
+        0.0
+    } else {
+        hits as f64 / n as f64
+    }
+}

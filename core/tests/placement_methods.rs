@@ -1,0 +1,151 @@
+//! The methods end to end on small maps: the heuristic formula against a hand computation, the exact
+//! method at least as good as the vote methods on the exact objective, determinism, and outcomes.
+
+mod placement_common;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use placement_common::{model, targets};
+use trocar::placement::heuristic::heuristic_formula;
+use trocar::placement::method::{exact_objective, plan, Method, PlanOptions, Problem};
+use trocar::task::procedure::Procedure;
+
+#[test]
+fn heuristic_formula_matches_a_hand_computation() {
+    // Left tool bases at (0.2, -0.1, 1.0) and (0.4, -0.1, 1.2), both pointing down-forward along
+    // (1, 0, -1)/√2; right tool base at (0.3, 0.3, 1.1) pointing along +y.
+    let down_fwd = UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_4, 0.0);
+    let along_y = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    let l = [
+        Isometry3::from_parts(Translation3::new(0.2, -0.1, 1.0), down_fwd),
+        Isometry3::from_parts(Translation3::new(0.4, -0.1, 1.2), down_fwd),
+    ];
+    let r = [Isometry3::from_parts(
+        Translation3::new(0.3, 0.3, 1.1),
+        along_y,
+    )];
+    let c = Vector3::new(0.25, 0.2, 0.3);
+    let (p, psi) = heuristic_formula(&l, &r, &c).unwrap();
+    // p_m = ½((0.3, −0.1, 1.1) + (0.3, 0.3, 1.1)) = (0.3, 0.1, 1.1).
+    // ā = ((2/√2, 0, −2/√2) + (0, 1, 0)) / 3 = (0.4714, 0.3333, −0.4714); ψ = atan2(1/3, 0.4714).
+    let (ax, ay) = (2.0 / 2f64.sqrt() / 3.0, 1.0 / 3.0);
+    let h = (ax * ax + ay * ay).sqrt();
+    assert!((psi - ay.atan2(ax)).abs() < 1e-12);
+    let want = Vector3::new(0.3 - 0.25 * ax / h, 0.1 - 0.25 * ay / h, 1.1 - 0.3);
+    assert!((p - want).norm() < 1e-12, "{p} vs {want}");
+    // No targets: no heuristic.
+    assert!(heuristic_formula(&[], &[], &c).is_none());
+}
+
+fn small_opts(method: Method) -> PlanOptions {
+    let mut o = PlanOptions {
+        method,
+        optimization_samples: 40,
+        vote_targets: 20,
+        vote_candidates: 2,
+        ..PlanOptions::default()
+    };
+    o.grid.step = 0.1;
+    o.grid.yaw_step_deg = 30.0;
+    o.grid.height_step = 0.1;
+    o.mounts.step_deg = 30.0;
+    o.exact.shortlist = 6;
+    o.exact.fine_starts = 2;
+    o.exact.refine_starts = 1;
+    o.exact.table_heights = 2;
+    o.exact.min_step = 0.02;
+    o.exact.min_yaw_step_deg = 2.0;
+    o
+}
+
+#[test]
+fn exact_is_at_least_as_good_as_the_votes_on_the_exact_objective() {
+    let m = model("h1_2");
+    let p = Procedure::load_named("inguinal_hernia").unwrap();
+    let t = targets(&p, 40, 11);
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    let exact = plan(&problem, &small_opts(Method::Exact)).unwrap();
+    assert!(exact.feasible(), "{:?}", exact.status);
+    assert_eq!(exact.robots_clear, Some(true));
+    let ex = exact_objective(&problem, &small_opts(Method::Exact), &exact).unwrap();
+    for (h, s) in exact.humanoids.iter().zip(&ex) {
+        assert!(
+            (h.score.unwrap() - s).abs() < 1e-9,
+            "reported score is the objective"
+        );
+    }
+    for method in [Method::Base, Method::BaseMount] {
+        let v = plan(&problem, &small_opts(method)).unwrap();
+        assert!(v.feasible(), "{method}: {:?}", v.status);
+        let vs = exact_objective(&problem, &small_opts(Method::Exact), &v).unwrap();
+        let (a, b): (f64, f64) = (ex.iter().sum(), vs.iter().sum());
+        if v.robots_clear == Some(true) {
+            assert!(a >= b - 1e-9, "{method}: exact {a} < votes {b}");
+        }
+    }
+}
+
+#[test]
+fn plans_are_deterministic_and_consistent() {
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 30, 5);
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    for method in Method::ALL {
+        let a = plan(&problem, &small_opts(method)).unwrap();
+        let b = plan(&problem, &small_opts(method)).unwrap();
+        assert_eq!(a.humanoids, b.humanoids, "{method}");
+        assert_eq!(
+            a.table_height.to_bits(),
+            b.table_height.to_bits(),
+            "{method}"
+        );
+        if a.feasible() {
+            let [lo, hi] = p.table.height_range;
+            assert!(a.table_height >= lo - 1e-9 && a.table_height <= hi + 1e-9);
+            for h in &a.humanoids {
+                // Standing robots: the pelvis is at the standing height.
+                assert!((h.base.z - m.robot.config.standing_base_height).abs() < 1e-9);
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_input_is_refused() {
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 5, 1);
+    let err = Problem::new(&p, vec![&m], &t).err().unwrap().to_string();
+    assert!(err.contains("4 ports") && err.contains("2 arms"), "{err}");
+    let err = Problem::new(&p, vec![&m, &m, &m], &t)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("2 humanoid"), "{err}");
+    assert!("teleport".parse::<Method>().is_err());
+    assert!(PlanOptions::from_yaml("method: exact\ngrid: { step: -1 }\n").is_ok());
+    let o = PlanOptions::from_yaml("method: base\ngrid: { step: -1 }\n").unwrap();
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    let err = plan(&problem, &o).err().unwrap().to_string();
+    assert!(err.contains("grid.step"), "{err}");
+    assert!(PlanOptions::from_yaml("nonsense: 1\n").is_err());
+}
+
+#[test]
+fn an_empty_admissible_region_is_an_error() {
+    let path = trocar::task::procedure::resolve_procedure("cholecystectomy").unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    // A room that holds the table but leaves no floor for a footprint beside it.
+    let tight = text
+        .replace("x: [-3.0, 3.0]", "x: [-1.0, 1.0]")
+        .replace("y: [-2.5, 2.5]", "y: [-0.4, 0.4]");
+    assert_ne!(tight, text, "the room lines of the fixture changed");
+    let p = Procedure::from_yaml(&tight, &path).unwrap();
+    let m = model("g1");
+    let t = targets(&p, 5, 1);
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    let err = plan(&problem, &small_opts(Method::BaseMount))
+        .expect_err("an error")
+        .to_string();
+    assert!(err.contains("empty admissible base region"), "{err}");
+}
