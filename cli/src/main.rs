@@ -40,6 +40,13 @@ enum Command {
 }
 
 fn main() {
+    // Like any Unix filter: a closed stdout (`trocar ... | head`) ends the process quietly instead of
+    // panicking on the failed write.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Robot(c) => cmd::kin::robot(c),

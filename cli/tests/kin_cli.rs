@@ -247,3 +247,21 @@ fn robot_can_be_a_path_to_a_robot_yaml() {
     let v = json(&["robot", "info", "--robot", path, "--json"]);
     assert_eq!(v["name"], "h1");
 }
+
+/// Regression: `trocar robot info --json | head -c 10` panicked with "failed printing to stdout:
+/// Broken pipe". A closed stdout must end the process quietly.
+#[cfg(unix)]
+#[test]
+fn closed_stdout_is_not_a_panic() {
+    use std::process::Stdio;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_trocar"))
+        .args(["robot", "info", "--robot", "g1", "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away before the first write
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+}

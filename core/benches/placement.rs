@@ -5,6 +5,7 @@
 //!
 //! Maps come from the cache (`trocar reproduce` or `trocar capmap build` fill it); missing maps are
 //! built at the reproduce settings first (minutes). `TROCAR_BENCH_QUICK=1` uses the quick maps.
+//! Under `cargo test --all-targets` (no `--bench` argument) it is a smoke test: quick maps, one run.
 //!
 //! Run: `cargo bench -p trocar-core --bench placement`.
 
@@ -56,7 +57,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let quick = std::env::var_os("TROCAR_BENCH_QUICK").is_some();
+    let test_mode = !std::env::args().any(|a| a == "--bench");
+    let quick = test_mode || std::env::var_os("TROCAR_BENCH_QUICK").is_some();
+    let reps = if test_mode { 1 } else { 3 };
     let p = Procedure::load_named("cholecystectomy").unwrap();
     let opts = PlanOptions::default();
     let opt = ConeTargets::default()
@@ -67,6 +70,9 @@ fn main() {
         rayon::current_num_threads(),
         if quick { "quick" } else { "reproduce" }
     );
+    if test_mode {
+        println!("test mode (no --bench): quick maps, one run; timings are not benchmarks");
+    }
     for name in ["g1", "h1_2", "h1"] {
         let (m, load) = model(name, quick);
         let problem = Problem::new(&p, vec![&m, &m], &opt).unwrap();
@@ -75,7 +81,7 @@ fn main() {
                 method,
                 ..opts.clone()
             };
-            let times: Vec<f64> = (0..3)
+            let times: Vec<f64> = (0..reps)
                 .map(|_| {
                     let t = Instant::now();
                     let r = plan(&problem, &o).unwrap();
@@ -84,7 +90,7 @@ fn main() {
                 })
                 .collect();
             println!(
-                "plan {name},{name} cholecystectomy {}: median {:.2} s of 3 (map load {load:.2} s)",
+                "plan {name},{name} cholecystectomy {}: median {:.2} s of {reps} (map load {load:.2} s)",
                 method.name(),
                 median(times)
             );

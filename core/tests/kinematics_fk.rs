@@ -153,7 +153,7 @@ fn original(name: &str) -> Option<Robot> {
     );
     let cfg = RobotConfig::from_yaml(&yaml, Path::new("inline.yaml")).unwrap();
     let text = std::fs::read_to_string(dir.join(urdf)).unwrap();
-    Some(Robot::from_parts(cfg, &yaml, &text, &|_| None).unwrap())
+    Some(Robot::from_parts(cfg, &text, &|_| None).unwrap())
 }
 
 #[test]

@@ -116,3 +116,35 @@ fn unknown_robot_lists_the_known_ones() {
     let e = trocar::robot::resolve_robot("no_such_robot").unwrap_err();
     assert!(e.to_string().contains("no_such_robot"), "{e}");
 }
+
+/// The model hash (which keys cached capability maps) follows what a map depends on: editing a
+/// comment, the footprint or the standing height keeps it; changing an arm's nominal pose changes it.
+/// Regression: footprint edits used to invalidate every cached map.
+#[test]
+fn model_hash_follows_the_kinematics_only() {
+    let Ok(yaml_path) = trocar::robot::resolve_robot("g1") else {
+        eprintln!("skipped: robots/g1 not present");
+        return;
+    };
+    let dir = yaml_path.parent().unwrap();
+    let yaml = std::fs::read_to_string(&yaml_path).unwrap();
+    let urdf = std::fs::read_to_string(dir.join("g1.urdf")).unwrap();
+    let load = |text: &str| {
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::write(tmp.path().join("g1.urdf"), &urdf).unwrap();
+        let p = tmp.path().join("robot.yaml");
+        std::fs::write(&p, text).unwrap();
+        trocar::robot::Robot::load(&p).unwrap().model_hash
+    };
+    let h0 = load(&yaml);
+    let commented = format!("# an edit\n{yaml}");
+    assert_eq!(load(&commented), h0);
+    let fp = yaml.replace("x_offset: 0.035", "x_offset: 0.045");
+    assert_ne!(fp, yaml);
+    assert_eq!(load(&fp), h0);
+    let height = yaml.replace("standing_base_height:", "standing_base_height: 0.5\n#");
+    assert_eq!(load(&height), h0);
+    let nominal = yaml.replacen("nominal: [0.0,", "nominal: [0.1,", 1);
+    assert_ne!(nominal, yaml);
+    assert_ne!(load(&nominal), h0);
+}

@@ -92,7 +92,7 @@ fn original_g1_loads_with_its_stl_meshes() {
     let y = "name: g1o\nurdf: g1_29dof_rev_1_0.urdf\nbase_frame: pelvis\nstanding_base_height: 0.79\nfootprint: {length: 0.3, width: 0.5}\narms:\n  left:\n    tip_link: left_wrist_yaw_link\n    joints: [left_shoulder_pitch_joint]\n    ee_frame: le\n    nominal: [0]\n  right:\n    tip_link: right_wrist_yaw_link\n    joints: [right_shoulder_pitch_joint]\n    ee_frame: re\n    nominal: [0]\n";
     let cfg = RobotConfig::from_yaml(y, Path::new("inline")).unwrap();
     let text = std::fs::read_to_string(dir.join("g1_29dof_rev_1_0.urdf")).unwrap();
-    let r = Robot::from_parts(cfg, y, &text, &|uri| {
+    let r = Robot::from_parts(cfg, &text, &|uri| {
         let p = dir.join(uri);
         p.is_file().then_some(p)
     })

@@ -12,6 +12,7 @@ use trocar::task::procedure::Procedure;
 const FP: Footprint = Footprint {
     length: 0.36,
     width: 0.56,
+    x_offset: 0.0,
 };
 
 fn robot_config(crouch: [f64; 2]) -> RobotConfig {
@@ -138,6 +139,7 @@ fn spacing_between_two_bases() {
     let sq = Footprint {
         length: 0.4,
         width: 0.4,
+        x_offset: 0.0,
     };
     let c = BasePose {
         x: 1.0,
@@ -200,11 +202,39 @@ fn grid_cells_are_admissible() {
         0.8,
         Footprint {
             length: 0.0,
-            width: 0.5
+            width: 0.5,
+            x_offset: 0.0,
         },
         [0.79, 0.79]
     )
     .is_err());
     assert!(BaseRegion::from_procedure(&p, 0.8, FP, [0.8, 0.7]).is_err());
     assert!(BaseRegion::from_procedure(&p, 3.0, FP, [0.79, 0.79]).is_err());
+}
+
+/// An offset footprint (body ahead of the pelvis) moves with the base's yaw: facing +y, its centre is
+/// `x_offset` ahead in world y; the corners follow.
+#[test]
+fn footprint_offset_turns_with_the_base() {
+    let fp = Footprint {
+        length: 0.2,
+        width: 0.4,
+        x_offset: 0.05,
+    };
+    let b = BasePose {
+        x: 1.0,
+        y: -2.0,
+        z: 0.8,
+        yaw: std::f64::consts::FRAC_PI_2,
+    };
+    let r = b.footprint_rect(&fp);
+    assert!((r.centre.x - 1.0).abs() < 1e-12 && (r.centre.y + 1.95).abs() < 1e-12);
+    let ys: Vec<f64> = r.corners().iter().map(|c| c.y).collect();
+    let (lo, hi) = ys
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &y| (a.min(y), b.max(y)));
+    assert!(
+        (lo + 2.05).abs() < 1e-12 && (hi + 1.85).abs() < 1e-12,
+        "{lo} {hi}"
+    );
 }

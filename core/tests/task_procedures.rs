@@ -7,6 +7,7 @@ use trocar::robot::Side;
 use trocar::task::procedure::{list_procedures, procedures_dir, PortRole, Procedure};
 use trocar::task::rcm::RcmOptions;
 use trocar::task::targets::{sample_targets, SampleOptions};
+use trocar::task::tool::ToolKind;
 use trocar::task::TaskError;
 
 /// Table II of the reference: workspace volume (cm³) per port.
@@ -233,8 +234,15 @@ fn every_port_samples_targets_with_candidates() {
                 port.id,
                 s.mean
             );
-            if tool.is_passive() {
-                assert_eq!((s.min, s.max), (1, 1));
+            match tool.kind {
+                ToolKind::Endoscope {
+                    roll_free: false, ..
+                } => assert_eq!((s.min, s.max), (1, 1)),
+                // A roll-free scope: every roll sample of a sampled target is compliant.
+                ToolKind::Endoscope {
+                    roll_free: true, ..
+                } => assert_eq!((s.min, s.max), (12, 12)),
+                ToolKind::Wristed(_) => {}
             }
         }
     }
@@ -494,7 +502,8 @@ fn tools_are_found_relative_to_the_procedure_file() {
         std::fs::read_to_string(trocar::task::tool::tools_dir().join("endoscope.yaml")).unwrap();
     std::fs::write(
         dir.join("mytools/scope30.yaml"),
-        tool.replace("view_angle_deg: 0.0", "view_angle_deg: 30.0"),
+        tool.replace("view_angle_deg: 0.0", "view_angle_deg: 30.0")
+            .replace("roll_free: true", "roll_free: false"),
     )
     .unwrap();
     let text = chole_text().replacen("tool: endoscope", "tool: mytools/scope30.yaml", 1);
@@ -503,7 +512,7 @@ fn tools_are_found_relative_to_the_procedure_file() {
     let p = Procedure::load_named(path.to_str().unwrap()).unwrap();
     let t = p.tool_of(2).unwrap();
     assert!(
-        matches!(t.kind, trocar::task::tool::ToolKind::Endoscope { view_angle } if (view_angle - 30f64.to_radians()).abs() < 1e-12)
+        matches!(t.kind, trocar::task::tool::ToolKind::Endoscope { view_angle, .. } if (view_angle - 30f64.to_radians()).abs() < 1e-12)
     );
     assert_eq!(p.port(2).unwrap().arm, Side::Left);
     std::fs::remove_dir_all(&dir).ok();

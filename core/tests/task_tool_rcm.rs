@@ -24,7 +24,14 @@ fn tools() -> (Tool, Tool) {
 /// allowed insertion, joints within limits.
 fn check(tool: &Tool, target: &Isometry3<f64>, rcm: &Vector3<f64>, c: &RcmCandidate) -> (f64, f64) {
     let fk = c.world_from_t0 * tool.t0_from_tip(&c.joints).unwrap();
-    let (dp, da) = pose_error(&fk, target);
+    // A roll-free scope reproduces the target rolled by its φ about the viewing axis.
+    let target = match (&tool.kind, c.roll) {
+        (ToolKind::Endoscope { roll_free: true, .. }, Some(phi)) => {
+            target * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi)
+        }
+        _ => *target,
+    };
+    let (dp, da) = pose_error(&fk, &target);
     assert!(dp <= 1e-9 && da <= 1e-9, "FK error {dp:e} m {da:e} rad");
     let p0 = c.world_from_t0.translation.vector;
     let a = c.world_from_t0.rotation * Vector3::x();
@@ -141,7 +148,13 @@ fn ten_thousand_sampled_targets_per_tool_are_inverted_exactly() {
             }
             match &tool.kind {
                 // Sampled endoscope targets have their axis through the RCM: exactly one tool base.
-                ToolKind::Endoscope { .. } => assert_eq!(cands.len(), 1),
+                ToolKind::Endoscope {
+                    roll_free: false, ..
+                } => assert_eq!(cands.len(), 1),
+                // A roll-free scope: one tool base per roll sample, all on the same shaft.
+                ToolKind::Endoscope {
+                    roll_free: true, ..
+                } => assert_eq!(cands.len(), opts.roll_samples),
                 ToolKind::Wristed(w) => {
                     // A wrist bent by at most 70° from the line RCM -> yaw axis fits every roll
                     // sample (limits ±80°, the pitch offset tilts the shaft by < 3°).
@@ -274,7 +287,7 @@ fn targets_outside_the_tools_reach_give_no_candidate() {
         |z: f64, r: UnitQuaternion<f64>| Isometry3::from_parts(Translation3::new(0.0, 0.0, z), r);
 
     // Reachable references: 20 cm below the RCM, pointing away from it.
-    assert_eq!(rcm_candidates(&endo, &at(0.8, down), &rcm, &opts).len(), 1);
+    assert_eq!(rcm_candidates(&endo, &at(0.8, down), &rcm, &opts).len(), opts.roll_samples);
     assert_eq!(
         rcm_candidates(&wristed, &at(0.8, down), &rcm, &opts).len(),
         opts.roll_samples
@@ -303,7 +316,7 @@ fn targets_outside_the_tools_reach_give_no_candidate() {
     let miss = Isometry3::from_parts(Translation3::new(0.001, 0.0, 0.8), down);
     assert!(rcm_candidates(&endo, &miss, &rcm, &opts).is_empty());
     let near = Isometry3::from_parts(Translation3::new(endo.eps_rcm * 0.1, 0.0, 0.8), down);
-    assert_eq!(rcm_candidates(&endo, &near, &rcm, &opts).len(), 1);
+    assert_eq!(rcm_candidates(&endo, &near, &rcm, &opts).len(), opts.roll_samples);
     // No roll samples: no candidate for the wristed tool.
     assert!(rcm_candidates(
         &wristed,
@@ -319,6 +332,9 @@ fn tool_file_errors_name_the_file_and_field() {
     let path = Path::new("/virtual/tools/bad.yaml");
     let good =
         std::fs::read_to_string(trocar::task::tool::tools_dir().join("wristed.yaml")).unwrap();
+    let scope =
+        std::fs::read_to_string(trocar::task::tool::tools_dir().join("endoscope.yaml")).unwrap();
+    assert!(scope.contains("roll_free: true"));
     let cases: Vec<(String, &str)> = vec![
         (
             good.replace(
@@ -355,6 +371,11 @@ fn tool_file_errors_name_the_file_and_field() {
         ),
         (good.replace("eps_rcm:", "eps_rmc:"), "unknown field"),
         ("name: [".to_string(), "invalid YAML"),
+        (format!("{good}roll_free: true\n"), "roll_free"),
+        (
+            scope.replace("view_angle_deg: 0.0", "view_angle_deg: 30.0"),
+            "only a 0° scope can roll freely",
+        ),
     ];
     for (text, field) in cases {
         let err = Tool::from_yaml(&text, path).unwrap_err().to_string();
@@ -368,4 +389,50 @@ fn tool_file_errors_name_the_file_and_field() {
             && err.contains("wristed"),
         "{err}"
     );
+}
+
+/// A roll-free 0° scope: every roll sample gives a tool base on the same shaft whose tip is the target's
+/// position and viewing axis, rolled by φ about it; with `roll_free: false` only the sampled roll.
+#[test]
+fn roll_free_endoscope_candidates_are_the_rolls_about_the_shaft() {
+    let scope = Tool::load_named("endoscope").unwrap();
+    assert!(matches!(
+        scope.kind,
+        ToolKind::Endoscope {
+            roll_free: true,
+            ..
+        }
+    ));
+    let rcm = Vector3::new(0.1, -0.05, 1.0);
+    let dir = Vector3::new(0.3, 0.2, -1.0).normalize();
+    let tip_p = rcm + dir * 0.15;
+    let rot = UnitQuaternion::rotation_between(&Vector3::x(), &dir).unwrap()
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.7);
+    let tip = Isometry3::from_parts(Translation3::from(tip_p), rot);
+    let opts = RcmOptions { roll_samples: 12 };
+    let cands = rcm_candidates(&scope, &tip, &rcm, &opts);
+    assert_eq!(cands.len(), 12);
+    let t0_tip = scope.t0_from_tip(&[]).unwrap();
+    let mut rolls = Vec::new();
+    for c in &cands {
+        let back = c.world_from_t0 * t0_tip;
+        assert!((back.translation.vector - tip_p).norm() < 1e-12);
+        assert!((back.rotation * Vector3::x() - dir).norm() < 1e-12);
+        assert!(c.rcm_error < 1e-12 && (c.insertion - (scope.shaft_length - 0.15)).abs() < 1e-12);
+        // The roll relative to the target's tip frame is the sample's φ.
+        let rel = tip.rotation.inverse() * back.rotation;
+        let phi = c.roll.unwrap();
+        assert!(rel.angle_to(&UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi)) < 1e-9);
+        rolls.push(phi);
+    }
+    rolls.dedup();
+    assert_eq!(rolls.len(), 12);
+    let mut held = scope.clone();
+    held.kind = ToolKind::Endoscope {
+        view_angle: 0.0,
+        roll_free: false,
+    };
+    let one = rcm_candidates(&held, &tip, &rcm, &opts);
+    assert_eq!(one.len(), 1);
+    assert!(pose_error(&(one[0].world_from_t0 * t0_tip), &tip).0 < 1e-12);
 }

@@ -8,9 +8,10 @@ base_frame: pelvis
 # pelvis frame), from the URDF chain pelvis -> foot at zero.
 standing_base_height: 0.792
 crouch_range: [0.0, 0.0]
-# floor rectangle centred on B, covering every link mesh with legs at 0 and arms at nominal:
-# mesh extents x [-0.073, 0.179], y [-0.278, 0.278] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
-footprint: { length: 0.36, width: 0.56 }
+# floor rectangle of the body (every link mesh but the arms from the shoulder yaw joint on, which reach
+# over the table; legs at 0), in B:
+# mesh extents x [-0.073, 0.142], y [-0.196, 0.196] m; x range rounded out to cm (length, centre x_offset), width = 2 max|y| rounded up to cm.
+footprint: { length: 0.23, width: 0.40, x_offset: 0.035 }
 locked_joints: {}
 arms:
   left:
@@ -66,13 +67,13 @@ allowed_collisions:
   - [waist_yaw_link, torso_link]  # overlap
   - [torso_link, left_shoulder_roll_link]  # overlap
   - [torso_link, right_shoulder_roll_link]  # overlap
+  - [head_link, left_shoulder_pitch_link]  # two joints apart, < 5 mm
+  - [head_link, left_shoulder_roll_link]  # two joints apart, < 5 mm
+  - [head_link, right_shoulder_pitch_link]  # two joints apart, < 5 mm
+  - [head_link, right_shoulder_roll_link]  # two joints apart, < 5 mm
   - [left_elbow_link, left_wrist_pitch_link]  # two joints apart, < 5 mm
+  - [left_wrist_roll_link, left_wrist_yaw_link]  # two joints apart, < 5 mm
   - [left_wrist_pitch_link, left_rubber_hand]  # overlap
   - [right_elbow_link, right_wrist_pitch_link]  # two joints apart, < 5 mm
+  - [right_wrist_roll_link, right_wrist_yaw_link]  # two joints apart, < 5 mm
   - [right_wrist_pitch_link, right_rubber_hand]  # overlap
-  - [head_link, left_shoulder_pitch_link]  # manual: primitive artefact over random configurations
-  - [head_link, left_shoulder_roll_link]  # manual: primitive artefact over random configurations
-  - [head_link, right_shoulder_pitch_link]  # manual: primitive artefact over random configurations
-  - [head_link, right_shoulder_roll_link]  # manual: primitive artefact over random configurations
-  - [left_wrist_roll_link, left_wrist_yaw_link]  # manual: primitive artefact over random configurations
-  - [right_wrist_roll_link, right_wrist_yaw_link]  # manual: primitive artefact over random configurations

@@ -8,9 +8,10 @@ base_frame: pelvis
 # pelvis frame), from the URDF chain pelvis -> foot at zero.
 standing_base_height: 1.028
 crouch_range: [0.0, 0.0]
-# floor rectangle centred on B, covering every link mesh with legs at 0 and arms at nominal:
-# mesh extents x [-0.086, 0.174], y [-0.355, 0.355] m; length = 2 max|x|, width = 2 max|y|, rounded up to cm.
-footprint: { length: 0.35, width: 0.72 }
+# floor rectangle of the body (every link mesh but the arms from the shoulder yaw joint on, which reach
+# over the table; legs at 0), in B:
+# mesh extents x [-0.086, 0.174], y [-0.280, 0.280] m; x range rounded out to cm (length, centre x_offset), width = 2 max|y| rounded up to cm.
+footprint: { length: 0.27, width: 0.57, x_offset: 0.045 }
 locked_joints: {}
 arms:
   left:

@@ -88,7 +88,7 @@ pub fn robot(cmd: RobotCmd) -> Result<()> {
         "model_hash": robot.model_hash,
         "standing_base_height": robot.config.standing_base_height,
         "crouch_range": robot.config.crouch_range,
-        "footprint": { "length": robot.config.footprint.length, "width": robot.config.footprint.width },
+        "footprint": { "length": robot.config.footprint.length, "width": robot.config.footprint.width, "x_offset": robot.config.footprint.x_offset },
         "tool_mount_translation": robot.config.tool_mount.translation,
         "collision_shapes": robot.shapes.len(),
         "missing_meshes": robot.missing_meshes,

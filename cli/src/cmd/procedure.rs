@@ -146,7 +146,13 @@ fn tool_json(tool: &Tool) -> Value {
         "eps_rcm": tool.eps_rcm,
     });
     match &tool.kind {
-        ToolKind::Endoscope { view_angle } => v["view_angle_deg"] = json!(view_angle.to_degrees()),
+        ToolKind::Endoscope {
+            view_angle,
+            roll_free,
+        } => {
+            v["view_angle_deg"] = json!(view_angle.to_degrees());
+            v["roll_free"] = json!(roll_free);
+        }
         ToolKind::Wristed(w) => {
             v["wrist"] = json!({
                 "joints": ["pitch", "yaw", "roll"],

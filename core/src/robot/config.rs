@@ -35,12 +35,16 @@ pub struct ArmConfig {
     pub nominal: Vec<f64>,
 }
 
-/// Floor rectangle of the robot, in its base frame (x length, y width), centred on the base.
+/// Floor rectangle of the robot's body (legs, pelvis, torso, head; not the arms, which reach over the
+/// table), in its base frame: `length` along x, `width` along y, centred at (`x_offset`, 0).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Footprint {
     pub length: f64,
     pub width: f64,
+    /// x of the rectangle's centre in the base frame (m; 0: centred on the base).
+    #[serde(default)]
+    pub x_offset: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -113,6 +117,9 @@ impl RobotConfig {
         }
         if !(cfg.footprint.length > 0.0 && cfg.footprint.width > 0.0) {
             return Err(err("footprint length and width must be positive".into()));
+        }
+        if !cfg.footprint.x_offset.is_finite() {
+            return Err(err("footprint.x_offset: non-finite number".into()));
         }
         if !cfg.tool_mount.translation.iter().all(|v| v.is_finite()) {
             return Err(err("tool_mount.translation: non-finite number".into()));

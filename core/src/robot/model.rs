@@ -40,7 +40,10 @@ pub struct Robot {
     pub config: RobotConfig,
     pub tree: UrdfTree,
     pub base_link: usize,
-    /// SHA-256 (hex) of the URDF text and the robot.yaml text.
+    /// SHA-256 (hex) of what a capability map depends on: the URDF text and the kinematic part of
+    /// robot.yaml (base frame, locked joints, arms with their end effectors and nominal poses, allowed
+    /// collision pairs). Comments, footprint, heights and the tool mount do not change it, so editing
+    /// them keeps the cached maps valid.
     pub model_hash: String,
     pub shapes: Vec<CollisionShape>,
     /// Mesh files referenced by collision elements that were not found (their links lose that geometry).
@@ -63,13 +66,12 @@ impl Robot {
         let urdf_path = dir.join(&config.urdf);
         let urdf = read(&urdf_path)?;
         let urdf_dir = urdf_path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        Robot::from_parts(config, &yaml, &urdf, &|uri| resolve_mesh(&urdf_dir, uri))
+        Robot::from_parts(config, &urdf, &|uri| resolve_mesh(&urdf_dir, uri))
     }
 
     /// Build from texts; `mesh` resolves a collision mesh URI to a file path (None: not available).
     pub fn from_parts(
         config: RobotConfig,
-        yaml_text: &str,
         urdf_text: &str,
         mesh: &dyn Fn(&str) -> Option<PathBuf>,
     ) -> Result<Robot, RobotError> {
@@ -85,11 +87,7 @@ impl Robot {
                 tree.link(l)?;
             }
         }
-        let mut h = Sha256::new();
-        h.update(urdf_text.as_bytes());
-        h.update([0u8]);
-        h.update(yaml_text.as_bytes());
-        let model_hash = format!("{:x}", h.finalize());
+        let model_hash = kinematic_hash(&config, urdf_text);
         let (shapes, missing_meshes) = collision_shapes(&tree, mesh)?;
         let left = ArmChain::new(&tree, &config, Side::Left)?;
         let right = ArmChain::new(&tree, &config, Side::Right)?;
@@ -271,4 +269,20 @@ fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
         })
         .collect();
     SharedShape::convex_hull(&pts).ok_or_else(|| "degenerate mesh (no convex hull)".to_string())
+}
+
+/// SHA-256 (hex) of the URDF text and the map-relevant fields of the configuration (see
+/// [`Robot::model_hash`]), serialized canonically (JSON of sorted maps).
+pub fn kinematic_hash(config: &RobotConfig, urdf_text: &str) -> String {
+    let kinematic = serde_json::json!({
+        "base_frame": config.base_frame,
+        "locked_joints": config.locked_joints,
+        "arms": config.arms,
+        "allowed_collisions": config.allowed_collisions,
+    });
+    let mut h = Sha256::new();
+    h.update(urdf_text.as_bytes());
+    h.update([0u8]);
+    h.update(kinematic.to_string().as_bytes());
+    format!("{:x}", h.finalize())
 }

@@ -14,7 +14,7 @@
 //! use trocar::robot::Footprint;
 //! use trocar::task::{base_region::{bases_clear, BasePose, BaseRegion}, procedure::Procedure};
 //! let p = Procedure::load_named("cholecystectomy").unwrap();
-//! let fp = Footprint { length: 0.36, width: 0.56 };
+//! let fp = Footprint { length: 0.36, width: 0.56, x_offset: 0.0 };
 //! let region = BaseRegion::from_procedure(&p, 0.8, fp, [0.79, 0.79]).unwrap();
 //! assert!(!region.contains_xy(0.0, 0.0)); // under the table
 //! let beside = BasePose { x: 0.2, y: -0.7, z: 0.79, yaw: std::f64::consts::FRAC_PI_2 };
@@ -141,8 +141,9 @@ impl BasePose {
 
     /// The footprint rectangle at this pose.
     pub fn footprint_rect(&self, footprint: &Footprint) -> OrientedRect {
+        let (s, c) = self.yaw.sin_cos();
         OrientedRect {
-            centre: Vector2::new(self.x, self.y),
+            centre: Vector2::new(self.x, self.y) + Vector2::new(c, s) * footprint.x_offset,
             half: Vector2::new(footprint.length, footprint.width) / 2.0,
             yaw: self.yaw,
         }
@@ -258,6 +259,7 @@ impl BaseRegion {
         }
         if !(footprint.length.is_finite()
             && footprint.width.is_finite()
+            && footprint.x_offset.is_finite()
             && footprint.length > 0.0
             && footprint.width > 0.0)
         {

@@ -59,8 +59,32 @@ pub struct RcmCandidate {
     pub insertion: f64,
     /// ‖g_rcm‖ (m).
     pub rcm_error: f64,
-    /// The roll sample φ (rad) that produced it (wristed tools).
+    /// The roll sample φ (rad) that produced it (wristed tools, roll-free endoscopes).
     pub roll: Option<f64>,
+}
+
+/// The tip pose a candidate reproduces: the target itself, or for a roll-free scope the target rolled
+/// by the candidate's φ about its viewing (= shaft) axis.
+pub fn candidate_tip(
+    tool: &Tool,
+    world_from_tip: &Isometry3<f64>,
+    cand: &RcmCandidate,
+) -> Isometry3<f64> {
+    match (&tool.kind, cand.roll) {
+        (
+            ToolKind::Endoscope {
+                roll_free: true, ..
+            },
+            Some(phi),
+        ) => {
+            world_from_tip
+                * Isometry3::from_parts(
+                    Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi),
+                )
+        }
+        _ => *world_from_tip,
+    }
 }
 
 /// g_rcm(ᵂT_t0, ᵂp_rcm) = (p_rcm − p_t0) × a, a = ᵂR_t0·e_x (reference eq. g_rcm).
@@ -96,8 +120,23 @@ pub fn rcm_candidates(
     opts: &RcmOptions,
 ) -> Vec<RcmCandidate> {
     match &tool.kind {
-        ToolKind::Endoscope { .. } => passive_candidate(tool, world_from_tip, world_p_rcm)
+        ToolKind::Endoscope {
+            roll_free: false, ..
+        } => passive_candidate(tool, world_from_tip, world_p_rcm)
             .into_iter()
+            .collect(),
+        // A 0° scope's tip x axis is its shaft: rolling the tip about it gives the other tool-base rolls.
+        ToolKind::Endoscope {
+            roll_free: true, ..
+        } => (0..opts.roll_samples)
+            .filter_map(|k| {
+                let phi = TAU * k as f64 / opts.roll_samples as f64;
+                let mut c = passive_candidate(tool, world_from_tip, world_p_rcm)?;
+                c.roll = Some(phi);
+                c.world_from_t0 =
+                    candidate_tip(tool, world_from_tip, &c) * tool.t0_from_tip(&[]).ok()?.inverse();
+                Some(c)
+            })
             .collect(),
         ToolKind::Wristed(w) => {
             wristed_candidates(tool, w, world_from_tip, world_p_rcm, opts.roll_samples)

@@ -24,7 +24,7 @@
 
 use super::cone::Cone;
 use super::perpendicular_basis;
-use super::rcm::{g_rcm, insertion, rcm_candidates, RcmCandidate, RcmOptions};
+use super::rcm::{candidate_tip, g_rcm, insertion, rcm_candidates, RcmCandidate, RcmOptions};
 use super::tool::{Tool, ToolKind, WRIST_DOF};
 use super::TaskError;
 use crate::geometry::pose_error;
@@ -190,7 +190,7 @@ pub fn verify_candidate(
     cand: &RcmCandidate,
 ) -> Result<CandidateCheck, TaskError> {
     let fk = cand.world_from_t0 * tool.t0_from_tip(&cand.joints)?;
-    let (dp, da) = pose_error(&fk, world_from_tip);
+    let (dp, da) = pose_error(&fk, &candidate_tip(tool, world_from_tip, cand));
     let s = insertion(&cand.world_from_t0, world_p_rcm);
     let [s0, s1] = tool.insertion_range;
     let limits_ok = tool

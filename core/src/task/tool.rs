@@ -5,7 +5,9 @@
 //! rcm_insertion, `p_rcm = p_t0 + s·a`) and an RCM tolerance `ε_rcm` on ‖g_rcm‖.
 //!
 //! - **Endoscope** (passive): ᵗ⁰T_tip = Trans(L, 0, 0) · Ry(view_angle) — a rigid transform; with the
-//!   default `view_angle = 0` the tip x axis (viewing axis) is the shaft axis.
+//!   default `view_angle = 0` the tip x axis (viewing axis) is the shaft axis. A 0° scope may be declared
+//!   `roll_free`: turning it about its shaft only rotates the image (which the video chain rotates back),
+//!   so its tool-base roll about the shaft is free, as for the wristed tool.
 //! - **Wristed instrument** (active, 3 DoF, gripper jaw ignored):
 //!   ᵗ⁰T_tip(q) = Trans(L,0,0) · Ry(q_pitch) · Trans(l_py,0,0) · Rz(q_yaw) · Trans(l_yr,0,0) · Rx(q_roll)
 //!   · Trans(l_rt,0,0). The roll axis is the tip x axis, so the tip position does not depend on q_roll.
@@ -44,8 +46,9 @@ pub struct Tool {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ToolKind {
-    /// Passive: rigid tip; `view_angle` (rad) rotates the tip frame about t0's y axis.
-    Endoscope { view_angle: f64 },
+    /// Passive: rigid tip; `view_angle` (rad) rotates the tip frame about t0's y axis. `roll_free`
+    /// (0° scopes only): the roll about the shaft is free (the image is rotated back).
+    Endoscope { view_angle: f64, roll_free: bool },
     /// Active: a distal pitch–yaw–roll wrist.
     Wristed(Wrist),
 }
@@ -138,7 +141,7 @@ impl Tool {
             UnitQuaternion::identity(),
         );
         Ok(match &self.kind {
-            ToolKind::Endoscope { view_angle } => {
+            ToolKind::Endoscope { view_angle, .. } => {
                 shaft
                     * Isometry3::from_parts(
                         Translation3::identity(),
@@ -249,6 +252,8 @@ struct ToolFile {
     #[serde(default)]
     view_angle_deg: Option<f64>,
     #[serde(default)]
+    roll_free: Option<bool>,
+    #[serde(default)]
     wrist: Option<WristFile>,
 }
 
@@ -314,8 +319,18 @@ impl ToolFile {
                         format!("must be within (-90, 90), got {deg}"),
                     ));
                 }
+                let roll_free = self.roll_free.unwrap_or(false);
+                if roll_free && deg != 0.0 {
+                    return Err(TaskError::param(
+                        "roll_free",
+                        format!(
+                            "only a 0° scope can roll freely (rolling a {deg}° scope changes where it looks)"
+                        ),
+                    ));
+                }
                 ToolKind::Endoscope {
                     view_angle: deg.to_radians(),
+                    roll_free,
                 }
             }
             KindName::Wristed => {
@@ -323,6 +338,12 @@ impl ToolFile {
                     return Err(TaskError::param(
                         "view_angle_deg",
                         "only an endoscope has a view angle",
+                    ));
+                }
+                if self.roll_free.is_some() {
+                    return Err(TaskError::param(
+                        "roll_free",
+                        "only an endoscope has this flag (a wristed tool's roll is always free)",
                     ));
                 }
                 let Some(w) = self.wrist else {

@@ -32,9 +32,11 @@ fn arm(side: &str, y: f64) -> String {
     )
 }
 
-/// A 4-DoF-per-arm mirror-symmetric toy humanoid.
+/// A 4-DoF-per-arm mirror-symmetric toy humanoid; `tag` goes into the URDF text (a comment), so two
+/// tags give two model hashes.
 pub fn toy_robot(tag: &str) -> Robot {
-    let urdf = TOY_URDF.replace("ARMS", &(arm("left", 0.18) + &arm("right", -0.18)));
+    let urdf = TOY_URDF.replace("ARMS", &(arm("left", 0.18) + &arm("right", -0.18)))
+        + &format!("<!-- {tag} -->\n");
     let yaml = format!(
         r#"name: toy
 urdf: toy.urdf
@@ -55,11 +57,10 @@ arms:
 allowed_collisions:
   - [pelvis, left_upper]
   - [pelvis, right_upper]
-# {tag}
 "#
     );
     let cfg = RobotConfig::from_yaml(&yaml, Path::new("toy.yaml")).unwrap();
-    Robot::from_parts(cfg, &yaml, &urdf, &|_| None).unwrap()
+    Robot::from_parts(cfg, &urdf, &|_| None).unwrap()
 }
 
 /// A project robot, or None (the test then skips) when robots/<name> is not there yet.
