@@ -178,7 +178,8 @@ fn sample_writes_targets_candidates_and_statistics() {
     sample_chole("5", &["--out", again.to_str().unwrap()]);
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
     assert_ne!(sample_chole("6", &[])["stats"], summary["stats"]);
-    // The endoscope: one candidate per target; more roll samples give more wristed candidates.
+    // The (roll-free, 0°) endoscope: one candidate per roll sample; more roll samples give more
+    // wristed candidates.
     let endo = ok_json(&[
         "procedure",
         "sample",
@@ -189,8 +190,8 @@ fn sample_writes_targets_candidates_and_statistics() {
         "200",
         "--json",
     ]);
-    assert_eq!(endo["stats"]["candidates_per_target"]["min"], 1);
-    assert_eq!(endo["stats"]["candidates_per_target"]["max"], 1);
+    assert_eq!(endo["stats"]["candidates_per_target"]["min"], 12);
+    assert_eq!(endo["stats"]["candidates_per_target"]["max"], 12);
     let many = sample_chole("5", &["--roll-samples", "24"]);
     assert!(many["stats"]["candidates"].as_u64() > summary["stats"]["candidates"].as_u64());
     let text = trocar(&[

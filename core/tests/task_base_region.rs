@@ -70,9 +70,11 @@ fn poses_next_to_the_table_are_admissible_and_under_it_or_outside_the_room_are_n
     let y_ok = edge + clearance + FP.width / 2.0;
     assert!(region.admits(&at(y_ok + 1e-6, 0.0)));
     assert!(!region.admits(&at(y_ok - 1e-3, 0.0)));
-    // Turned by 90°, the shorter length faces the table: it may stand closer.
+    // Turned by 90° to face the table (on its +y side), the shorter length faces it: it may stand
+    // closer. Facing away (back to the patient) is not admissible.
     let y_turned = edge + clearance + FP.length / 2.0;
-    assert!(region.admits(&at(y_turned + 1e-6, FRAC_PI_2)));
+    assert!(region.admits(&at(y_turned + 1e-6, -FRAC_PI_2)));
+    assert!(!region.admits(&at(y_turned + 1e-6, FRAC_PI_2)));
     assert!(!region.admits(&at(y_turned + 1e-6, 0.0)));
     // Under the table, outside the room, wrong height, NaN.
     assert!(!region.contains_xy(0.0, 0.0) && !region.admits(&at(0.0, 0.0)));
@@ -237,4 +239,40 @@ fn footprint_offset_turns_with_the_base() {
         (lo + 2.05).abs() < 1e-12 && (hi + 1.85).abs() < 1e-12,
         "{lo} {hi}"
     );
+}
+
+/// S_B's heading constraint (room.heading_tolerance_deg, default 90°): beside the table a robot may
+/// face the ports or stand sideways, never turn its back; 180° lifts it; a bad value is refused.
+#[test]
+fn bases_never_turn_their_back_to_the_patient() {
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    assert_eq!(p.room.heading_tolerance_deg, 90.0);
+    let region = BaseRegion::from_procedure(&p, 0.8, FP, [0.79, 0.79]).unwrap();
+    let f = region.facing.expect("a facing constraint");
+    assert!((f.max_off - FRAC_PI_2).abs() < 1e-12);
+    // Straight across the table from the ports' centroid.
+    let (x, y) = (f.point.x, -0.8);
+    assert!(region.admits_planar(x, y, FRAC_PI_2)); // facing the ports
+    assert!(region.admits_planar(x, y, FRAC_PI_2 + FRAC_PI_4));
+    assert!(region.admits_planar(x, y, 0.0)); // sideways: exactly 90°
+    assert!(!region.admits_planar(x, y, -FRAC_PI_2)); // back to the patient
+    assert!(!region.admits_planar(x, y, -FRAC_PI_4));
+    let free = region.clone().with_facing(f.point, std::f64::consts::PI);
+    assert!(free.facing.is_none() && free.admits_planar(x, y, -FRAC_PI_2));
+    // Bad values in the procedure file.
+    let text = std::fs::read_to_string(&p.source).unwrap();
+    for bad in ["0", "181", ".nan"] {
+        let t = text.replace(
+            "robot_spacing: 0.10",
+            &format!("robot_spacing: 0.10\n  heading_tolerance_deg: {bad}"),
+        );
+        assert_ne!(t, text);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.yaml");
+        std::fs::write(&path, t).unwrap();
+        let e = Procedure::load_named(path.to_str().unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("heading_tolerance_deg"), "{e}");
+    }
 }

@@ -10,7 +10,9 @@
 //! from the workspace boundary where the map's bins are least reliable.
 //!
 //! **(b) Coarse-to-fine search** over (x, y, ψ) at a table height: a shortlist (the best cells of the
-//! reference's vote matrices, plus the heuristic's base), a finer local grid around the best of them,
+//! reference's vote matrices, the best cells of a scan of the exact objective itself over every base
+//! cell on a subsample of the targets ([`coarse_scan`]), plus the heuristic's base), a finer local grid
+//! around the best of them,
 //! then a continuous pattern search (compass moves in x, y, ψ, halving the steps to millimetres and
 //! tenths of a degree). The objective is piecewise constant, so only strict improvements move.
 //!
@@ -52,6 +54,9 @@ pub struct ExactOptions {
     pub tool_radius: f64,
     /// Candidate poses kept per humanoid and table height for the joint choice.
     pub keep: usize,
+    /// Targets per port of the coarse scan of the exact objective over all base cells (0: no scan;
+    /// the shortlist then comes from the votes alone).
+    pub coarse_targets: usize,
 }
 
 impl Default for ExactOptions {
@@ -66,6 +71,7 @@ impl Default for ExactOptions {
             arm_radius: 0.045,
             tool_radius: 0.005,
             keep: 4,
+            coarse_targets: 32,
         }
     }
 }
@@ -283,6 +289,37 @@ fn evaluate_all(
     pts.par_iter()
         .map(|&(x, y, yaw)| feasible.ok(x, y, yaw).then(|| obj.evaluate(x, y, yaw, r)))
         .collect()
+}
+
+/// The coarse level of the search: `obj` (usually on a subsample of the targets) at every feasible
+/// point of `pts`, the `n` best distinct planar positions (at most two yaws each), best first.
+pub fn coarse_scan(
+    obj: &HumanoidObjective,
+    feasible: &Feasible,
+    pts: &[(f64, f64, f64)],
+    r: f64,
+    n: usize,
+) -> Vec<(f64, f64, f64)> {
+    let mut scored: Vec<Candidate> = evaluate_all(obj, feasible, pts, r)
+        .into_iter()
+        .flatten()
+        .filter(|c| c.score > 0.0)
+        .collect();
+    sort_candidates(&mut scored);
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    for c in scored {
+        if out.len() >= n {
+            break;
+        }
+        let same = out
+            .iter()
+            .filter(|o| (o.0 - c.x).abs() < 1e-9 && (o.1 - c.y).abs() < 1e-9)
+            .count();
+        if same < 2 {
+            out.push((c.x, c.y, c.yaw));
+        }
+    }
+    out
 }
 
 /// Compass search from `start` with initial steps (m, rad) down to the minimum steps.

@@ -24,8 +24,8 @@
 use super::base_grid::{BaseGrid, BaseGridOptions};
 use super::decode::{best_cells, best_per_cell, choose, choose_at, CellBest, HumanoidCells};
 use super::exact::{
-    humanoid_capsules, pattern_search, robots_clear, search, ArmObjective, Candidate, ExactOptions,
-    Feasible, HumanoidObjective, PlacedHumanoid,
+    coarse_scan, humanoid_capsules, pattern_search, robots_clear, search, ArmObjective, Candidate,
+    ExactOptions, Feasible, HumanoidObjective, PlacedHumanoid,
 };
 use super::heuristic::{heuristic_formula, heuristic_heights};
 use super::mount::{Mount, MountOptions, MountSet};
@@ -758,6 +758,31 @@ fn plan_exact(
         ));
     }
     let objs: Vec<HumanoidObjective> = setups.iter().map(|s| objective(s, h0)).collect();
+    // The coarse scan's objective: the same, on the first `coarse_targets` targets of each port.
+    let coarse_ports: Vec<[Option<PortTargets>; 2]> = setups
+        .iter()
+        .map(|s| {
+            s.ports.map(|p| {
+                p.map(|p| PortTargets {
+                    targets: p.targets[..eo.coarse_targets.min(p.targets.len())].to_vec(),
+                    ..p.clone()
+                })
+            })
+        })
+        .collect();
+    let coarse_setups: Vec<Setup> = setups
+        .iter()
+        .zip(&coarse_ports)
+        .map(|(s, cp)| Setup {
+            model: s.model,
+            ports: [cp[0].as_ref(), cp[1].as_ref()],
+            region: s.region,
+            grid: s.grid.clone(),
+            mounts: s.mounts.clone(),
+        })
+        .collect();
+    let coarse_objs: Vec<HumanoidObjective> =
+        coarse_setups.iter().map(|s| objective(s, h0)).collect();
     let step = opts.grid.step;
     let yaw_step = opts.grid.yaw_step_deg.to_radians();
     let heur = plan_heuristic(problem, setups, t)?;
@@ -782,6 +807,18 @@ fn plan_exact(
                 others: &[],
                 spacing,
             };
+            if eo.coarse_targets > 0 {
+                let cells: Vec<(f64, f64, f64)> = (0..s.grid.planar_len())
+                    .map(|m| s.grid.planar_pose(m))
+                    .collect();
+                short.extend(coarse_scan(
+                    &coarse_objs[hi],
+                    &feas,
+                    &cells,
+                    r,
+                    eo.shortlist,
+                ));
+            }
             let (c, _) = search(&objs[hi], &feas, &short, r, step, yaw_step, eo);
             per.push(c);
         }

@@ -180,6 +180,16 @@ pub struct BaseRegion {
     pub footprint: Footprint,
     /// `[z_min, z_max]` of the base.
     pub height_range: [f64; 2],
+    /// When set, a base's heading must be within `max_off` (rad) of the direction from the base to
+    /// `point` (W): see [`BaseRegion::with_facing`].
+    pub facing: Option<Facing>,
+}
+
+/// The heading constraint of S_B: face `point` within `max_off` (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facing {
+    pub point: Vector2<f64>,
+    pub max_off: f64,
 }
 
 /// Heights may exceed the range by this much.
@@ -209,7 +219,14 @@ impl BaseRegion {
             hi = hi.sup(&w.xy().coords);
         }
         let room = &procedure.room;
-        BaseRegion::new(
+        let placed = procedure.placed(table_height)?;
+        let centroid = placed
+            .ports
+            .iter()
+            .map(|p| p.rcm.xy())
+            .sum::<Vector2<f64>>()
+            / placed.ports.len().max(1) as f64;
+        let region = BaseRegion::new(
             Rect2 { min: lo, max: hi },
             Rect2 {
                 min: Vector2::new(room.x[0], room.y[0]),
@@ -218,7 +235,8 @@ impl BaseRegion {
             room.table_clearance,
             footprint,
             height_range,
-        )
+        )?;
+        Ok(region.with_facing(centroid, room.heading_tolerance_deg.to_radians()))
     }
 
     /// S_B for the robot described by `robot` (its footprint, standing height and crouch range).
@@ -281,7 +299,27 @@ impl BaseRegion {
             table_clearance,
             footprint,
             height_range,
+            facing: None,
         })
+    }
+
+    /// Require headings within `max_off` (rad; ≥ π: no constraint) of the direction to `point`.
+    pub fn with_facing(mut self, point: Vector2<f64>, max_off: f64) -> BaseRegion {
+        self.facing = (max_off < std::f64::consts::PI).then_some(Facing { point, max_off });
+        self
+    }
+
+    /// Whether heading ψ at (x, y) meets the facing constraint (always, without one; a base on the
+    /// point itself faces it).
+    pub fn faces(&self, x: f64, y: f64, yaw: f64) -> bool {
+        let Some(f) = self.facing else { return true };
+        let d = f.point - Vector2::new(x, y);
+        if d.norm() < 1e-9 {
+            return true;
+        }
+        let off = (yaw - d.y.atan2(d.x) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        off.abs() <= f.max_off + 1e-9
     }
 
     /// Point test (necessary for every yaw): the base origin is inside the room and at least
@@ -296,7 +334,10 @@ impl BaseRegion {
         let rect = BasePose { x, y, z: 0.0, yaw }.footprint_rect(&self.footprint);
         let inside = rect.corners().iter().all(|c| self.room.contains(c));
         let obstacle = self.obstacle.as_oriented();
-        inside && !rect.overlaps(&obstacle) && rect_gap(&rect, &obstacle) >= self.table_clearance
+        inside
+            && self.faces(x, y, yaw)
+            && !rect.overlaps(&obstacle)
+            && rect_gap(&rect, &obstacle) >= self.table_clearance
     }
 
     /// Full test of b = (x, y, z, ψ): planar test and z within the base height range.

@@ -73,6 +73,15 @@ pub struct Room {
     pub table_clearance: f64,
     /// Minimum floor gap between two robots' footprints (m).
     pub robot_spacing: f64,
+    /// Largest angle (deg) between a base's heading and the direction from the base to the ports'
+    /// centroid: 90 (default) never turns a robot's back to the patient (its head cameras and the
+    /// teleoperator's view face the field); 180 allows any heading.
+    #[serde(default = "default_heading_tolerance")]
+    pub heading_tolerance_deg: f64,
+}
+
+fn default_heading_tolerance() -> f64 {
+    90.0
 }
 
 /// A loaded, checked procedure.
@@ -551,6 +560,13 @@ impl SolidFile {
 fn check_room(room: Room, table: &Table) -> Result<Room, TaskError> {
     interval("x", room.x)?;
     interval("y", room.y)?;
+    let h = room.heading_tolerance_deg;
+    if !(h.is_finite() && h > 0.0 && h <= 180.0) {
+        return Err(TaskError::param(
+            "heading_tolerance_deg",
+            format!("must be in (0, 180] degrees, got {h}"),
+        ));
+    }
     for (field, v) in [
         ("table_clearance", room.table_clearance),
         ("robot_spacing", room.robot_spacing),
