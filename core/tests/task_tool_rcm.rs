@@ -26,9 +26,12 @@ fn check(tool: &Tool, target: &Isometry3<f64>, rcm: &Vector3<f64>, c: &RcmCandid
     let fk = c.world_from_t0 * tool.t0_from_tip(&c.joints).unwrap();
     // A roll-free scope reproduces the target rolled by its φ about the viewing axis.
     let target = match (&tool.kind, c.roll) {
-        (ToolKind::Endoscope { roll_free: true, .. }, Some(phi)) => {
-            target * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi)
-        }
+        (
+            ToolKind::Endoscope {
+                roll_free: true, ..
+            },
+            Some(phi),
+        ) => target * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi),
         _ => *target,
     };
     let (dp, da) = pose_error(&fk, &target);
@@ -287,7 +290,10 @@ fn targets_outside_the_tools_reach_give_no_candidate() {
         |z: f64, r: UnitQuaternion<f64>| Isometry3::from_parts(Translation3::new(0.0, 0.0, z), r);
 
     // Reachable references: 20 cm below the RCM, pointing away from it.
-    assert_eq!(rcm_candidates(&endo, &at(0.8, down), &rcm, &opts).len(), opts.roll_samples);
+    assert_eq!(
+        rcm_candidates(&endo, &at(0.8, down), &rcm, &opts).len(),
+        opts.roll_samples
+    );
     assert_eq!(
         rcm_candidates(&wristed, &at(0.8, down), &rcm, &opts).len(),
         opts.roll_samples
@@ -316,7 +322,10 @@ fn targets_outside_the_tools_reach_give_no_candidate() {
     let miss = Isometry3::from_parts(Translation3::new(0.001, 0.0, 0.8), down);
     assert!(rcm_candidates(&endo, &miss, &rcm, &opts).is_empty());
     let near = Isometry3::from_parts(Translation3::new(endo.eps_rcm * 0.1, 0.0, 0.8), down);
-    assert_eq!(rcm_candidates(&endo, &near, &rcm, &opts).len(), opts.roll_samples);
+    assert_eq!(
+        rcm_candidates(&endo, &near, &rcm, &opts).len(),
+        opts.roll_samples
+    );
     // No roll samples: no candidate for the wristed tool.
     assert!(rcm_candidates(
         &wristed,
