@@ -64,9 +64,12 @@ are expected to differ in level while the comparisons between methods, robots an
 - **Robots.** Our G1, H1 and H1-2 are authored URDFs with fitted collision primitives (`robots/`), end
   effectors at the palm / flange / forearm end and a zero mount translation; the reference's exact frames,
   mount offsets and collision models are not published. Self-collision is checked against the body with
-  the other arm at its nominal pose.
+  the other arm at its nominal pose. A robot's floor footprint is its body without the arms (which reach
+  over the table), kept 5 cm from the table and patient outline, and its heading stays within 90° of the
+  direction to the ports (no robot turns its back to the patient; `room.heading_tolerance_deg`).
 - **Tools.** 0.45 m shafts, insertion 0.08–0.40 m, a pitch–yaw–roll wrist with ±80° joints (`config/tools/`);
-  the free roll of the wristed tool about the shaft is sampled at 12 angles (× 2 wrist branches).
+  the free roll of the wristed tool about the shaft is sampled at 12 angles (× 2 wrist branches), and so is
+  the 0° endoscope's (rolling it only rotates the image, which the video chain rotates back).
 - **Table height.** We search the base height relative to the patient through the table's adjustable range
   (the pelvis height is fixed by the robot); the reference optimizes z within S_B without saying how.
 - **Maps and search.** Our maps use the reference's grid (2 cm, 100 directions, 12 rolls) but a fixed
