@@ -149,3 +149,46 @@ fn an_empty_admissible_region_is_an_error() {
         .to_string();
     assert!(err.contains("empty admissible base region"), "{err}");
 }
+
+/// `exact.balance` adds the worst arm's value to a humanoid's score: at a fixed placement the
+/// difference between balance 1 and 0 is the smaller arm's covered fraction (plus at most its
+/// dexterity term), and the balanced plan's worst arm is not worse than the plain one's.
+#[test]
+fn the_balance_term_adds_the_worst_arm() {
+    let m = model("h1_2");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 40, 5);
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    let plain = small_opts(Method::Exact);
+    let mut balanced = plain.clone();
+    balanced.exact.balance = 1.0;
+    let a = plan(&problem, &plain).unwrap();
+    assert!(a.feasible(), "{:?}", a.status);
+    let s0 = exact_objective(&problem, &plain, &a).unwrap();
+    let s1 = exact_objective(&problem, &balanced, &a).unwrap();
+    let worst = |h: &trocar::placement::method::HumanoidPlacement| {
+        h.map_coverage
+            .iter()
+            .flatten()
+            .fold(f64::INFINITY, |m, &c| m.min(c))
+    };
+    for (h, (x0, x1)) in a.humanoids.iter().zip(s0.iter().zip(&s1)) {
+        let d = x1 - x0;
+        let w = worst(h);
+        assert!(
+            d >= w - 1e-9 && d <= w + 0.02 + 1e-9,
+            "difference {d}, worst arm {w}"
+        );
+    }
+    let b = plan(&problem, &balanced).unwrap();
+    assert!(b.feasible(), "{:?}", b.status);
+    let min_of = |pl: &trocar::placement::method::Placement| {
+        pl.humanoids.iter().map(worst).fold(f64::INFINITY, f64::min)
+    };
+    assert!(
+        min_of(&b) >= min_of(&a) - 1e-9,
+        "{} < {}",
+        min_of(&b),
+        min_of(&a)
+    );
+}

@@ -257,7 +257,7 @@ fn bases_never_turn_their_back_to_the_patient() {
     assert!(region.admits_planar(x, y, 0.0)); // sideways: exactly 90°
     assert!(!region.admits_planar(x, y, -FRAC_PI_2)); // back to the patient
     assert!(!region.admits_planar(x, y, -FRAC_PI_4));
-    let free = region.clone().with_facing(f.point, std::f64::consts::PI);
+    let free = region.with_facing(f.point, std::f64::consts::PI);
     assert!(free.facing.is_none() && free.admits_planar(x, y, -FRAC_PI_2));
     // Bad values in the procedure file.
     let text = std::fs::read_to_string(&p.source).unwrap();

@@ -4,7 +4,8 @@
 //! end-effector pose ᴮT_E = (ᵂT_B(b))⁻¹ · ᵂT_t0 · (ᴱT_t0,k)⁻¹ falls in a reachable map bin for some
 //! tool-base candidate, for the best mount k of each arm, evaluated per base candidate b; a humanoid's
 //! score is the sum over its arms of the fraction of the arm's port targets so covered (each port
-//! weighs the same, whatever its candidates per target), plus [`DEPTH_WEIGHT`] × the mean dexterity
+//! weighs the same, whatever its candidates per target), plus `balance` × the worst arm's fraction
+//! (optional, [`ExactOptions::balance`]), plus [`DEPTH_WEIGHT`] × the mean dexterity
 //! of the covering voxels (fraction of orientations reachable there): with a few hundred targets the
 //! coverage saturates over whole regions, and the dexterity term moves the choice inside them, away
 //! from the workspace boundary where the map's bins are least reliable.
@@ -54,6 +55,12 @@ pub struct ExactOptions {
     pub tool_radius: f64,
     /// Candidate poses kept per humanoid and table height for the joint choice.
     pub keep: usize,
+    /// Weight of the worst arm's covered fraction added to the humanoid's summed score: with 1, a
+    /// base where both arms reach 60 % beats one where one arm reaches 100 % and the other nothing
+    /// (a surgery needs every port). 0 (default): the plain count of covered targets. Measured on
+    /// G1 cholecystectomy (report/README.md): 1 gives 66 / 67 / 14 / 40 % IK-verified per port, 0 gives
+    /// 99 / 56 / 98 / 0 % — the maps over-predict at the workspace edge where balanced bases sit.
+    pub balance: f64,
     /// Targets per port of the coarse scan of the exact objective over all base cells (0: no scan;
     /// the shortlist then comes from the votes alone).
     pub coarse_targets: usize,
@@ -72,6 +79,7 @@ impl Default for ExactOptions {
             tool_radius: 0.005,
             keep: 4,
             coarse_targets: 32,
+            balance: 0.0,
         }
     }
 }
@@ -213,6 +221,8 @@ pub struct HumanoidObjective<'a> {
     pub allowed: u64,
     pub default_mount: usize,
     pub region: &'a BaseRegion,
+    /// Weight of the worst arm's value added to the sum ([`ExactOptions::balance`]).
+    pub balance: f64,
 }
 
 impl<'a> HumanoidObjective<'a> {
@@ -227,6 +237,7 @@ impl<'a> HumanoidObjective<'a> {
             mounts: [self.default_mount; 2],
             covered: [0; 2],
         };
+        let mut worst = f64::INFINITY;
         for (i, a) in self.arms.iter().enumerate() {
             let Some(a) = a else { continue };
             let (counts, depth) = a.coverage(x, y, yaw, r, self.allowed);
@@ -243,6 +254,10 @@ impl<'a> HumanoidObjective<'a> {
             cand.mounts[i] = best;
             cand.covered[i] = counts[best];
             cand.score += value(best);
+            worst = worst.min(value(best));
+        }
+        if worst.is_finite() {
+            cand.score += self.balance * worst;
         }
         cand
     }

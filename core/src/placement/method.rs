@@ -713,7 +713,7 @@ fn plan_votes(
     })
 }
 
-fn objective<'a>(s: &'a Setup<'a>, h0: f64) -> HumanoidObjective<'a> {
+fn objective<'a>(s: &'a Setup<'a>, h0: f64, balance: f64) -> HumanoidObjective<'a> {
     HumanoidObjective {
         arms: Side::BOTH.map(|side| {
             s.ports[side.index()]
@@ -726,6 +726,7 @@ fn objective<'a>(s: &'a Setup<'a>, h0: f64) -> HumanoidObjective<'a> {
         },
         default_mount: s.mounts.default,
         region: &s.region,
+        balance,
     }
 }
 
@@ -757,7 +758,10 @@ fn plan_exact(
             t,
         ));
     }
-    let objs: Vec<HumanoidObjective> = setups.iter().map(|s| objective(s, h0)).collect();
+    let objs: Vec<HumanoidObjective> = setups
+        .iter()
+        .map(|s| objective(s, h0, eo.balance))
+        .collect();
     // The coarse scan's objective: the same, on the first `coarse_targets` targets of each port.
     let coarse_ports: Vec<[Option<PortTargets>; 2]> = setups
         .iter()
@@ -781,8 +785,10 @@ fn plan_exact(
             mounts: s.mounts.clone(),
         })
         .collect();
-    let coarse_objs: Vec<HumanoidObjective> =
-        coarse_setups.iter().map(|s| objective(s, h0)).collect();
+    let coarse_objs: Vec<HumanoidObjective> = coarse_setups
+        .iter()
+        .map(|s| objective(s, h0, eo.balance))
+        .collect();
     let step = opts.grid.step;
     let yaw_step = opts.grid.yaw_step_deg.to_radians();
     let heur = plan_heuristic(problem, setups, t)?;
@@ -1181,8 +1187,8 @@ pub fn floor_figure(
     })
 }
 
-/// The exact objective ([`super::exact`]: covered fraction per arm with the best mount, plus the
-/// dexterity term) of each humanoid at a placement's bases and table height, over `problem`'s
+/// The exact objective ([`super::exact`]: covered fraction per arm with the best mount, the balance
+/// and dexterity terms) of each humanoid at a placement's bases and table height, over `problem`'s
 /// targets and `opts`' full mount set. For comparing methods on one objective.
 pub fn exact_objective(
     problem: &Problem,
@@ -1199,7 +1205,7 @@ pub fn exact_objective(
         .iter()
         .zip(&placement.humanoids)
         .map(|(s, h)| {
-            objective(s, h0)
+            objective(s, h0, o.exact.balance)
                 .evaluate(
                     h.base.x,
                     h.base.y,
