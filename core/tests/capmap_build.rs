@@ -1,12 +1,14 @@
-//! Capability maps of the project's robots at reduced scale (coarse grids, fixed sample counts):
-//! recall, IK precision, nothing beyond reach, mirror vs. a directly built right-arm map, and the
-//! redundancy gap between H1 (4 DoF) and G1 (7 DoF). Skips robots not present.
+//! Capability maps of the project's robots at reduced scale (coarse grids): recall, IK precision,
+//! nothing beyond reach, mirror vs. a directly built right-arm map (both built to convergence),
+//! and the redundancy gap between H1 (4 DoF) and G1 (7 DoF). Skips robots not present.
 
 mod capmap_common;
 
 use capmap_common::project_robot;
 use std::collections::HashSet;
-use trocar::capmap::{build, validate, BuildOptions, CapabilityMap, GridParams, MirroredMap};
+use trocar::capmap::{
+    build, validate, BuildOptions, CapabilityMap, Frontier, GridParams, MirroredMap,
+};
 use trocar::robot::{Robot, Side};
 
 fn coarse(samples: u64) -> BuildOptions {
@@ -29,15 +31,13 @@ fn map(robot: &Robot, side: Side, o: &BuildOptions) -> CapabilityMap {
 
 #[test]
 fn recall_precision_and_reach() {
-    for (name, samples, min_precision) in [
-        ("g1", 32_000_000, 0.9),
-        ("h1", 16_000_000, 0.6),
-        ("h1_2", 32_000_000, 0.9),
-    ] {
+    // Precision target 0.95; H1 (4 DoF) is at 0.93 (bins its 4-D pose set only clips are hard to
+    // enter from the stored seeds): guarded at 0.9 until that is met.
+    for (name, min_precision) in [("g1", 0.95), ("h1", 0.9), ("h1_2", 0.95)] {
         let Some(robot) = project_robot(name) else {
             continue;
         };
-        let m = map(&robot, Side::Left, &coarse(samples));
+        let m = map(&robot, Side::Left, &coarse(4_000_000));
         let recall = validate::recall(&m, &robot, Side::Left, 100_000, 0xabc);
         let mirrored = validate::recall(&m, &robot, Side::Right, 20_000, 0xabd);
         let precision = validate::precision(&m, &robot, 300, 0xabe);
@@ -60,22 +60,28 @@ fn recall_precision_and_reach() {
 }
 
 #[test]
-#[ignore = "agreement is 0.945 at 8 M samples, below the 0.99 target: being investigated (sampling noise of unconverged maps vs. a mirror defect)"]
+#[ignore = "0.979 with both maps converged by the default 1 % rule (0.1 m x 20 x 4, completion on), below the 0.99 target; a 0.1 % rule takes minutes"]
 fn mirrored_left_map_agrees_with_a_right_map() {
     let Some(robot) = project_robot("h1") else {
         return;
     };
+    // Both maps built to convergence (default rule, completion phase) at a small grid.
     let o = BuildOptions {
         grid: GridParams {
             voxel: 0.1,
             directions: 20,
             rolls: 4,
         },
-        samples: Some(8_000_000),
+        first_checkpoint: 1 << 20,
+        frontier: Some(Frontier {
+            after: 0,
+            ..Frontier::default()
+        }),
         ..Default::default()
     };
-    let left = map(&robot, Side::Left, &o);
-    let right = map(&robot, Side::Right, &o);
+    let (left, lr) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
+    let (right, rr) = build(&robot, Side::Right, &o, &|_| {}).unwrap();
+    assert!(lr.converged && rr.converged, "{lr:?} {rr:?}");
     let mirrored: HashSet<_> = MirroredMap::new(&left)
         .reachable_bins()
         .map(|(c, _)| c)

@@ -8,7 +8,9 @@ use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use trocar::capmap::cache::{cache_path, load_or_build, CacheOutcome};
 use trocar::capmap::file::{self, Expect, FORMAT_VERSION};
-use trocar::capmap::{build, BuildOptions, CapabilityMap, CapmapError, GridParams, Sampler};
+use trocar::capmap::{
+    build, BuildOptions, CapabilityMap, CapmapError, Frontier, GridParams, Sampler,
+};
 use trocar::kinematics::{fk, ArmScratch};
 use trocar::robot::{Robot, Side};
 
@@ -227,8 +229,21 @@ fn cache_builds_once_and_refuses_a_damaged_file() {
 #[test]
 fn builds_are_deterministic_across_thread_counts() {
     let robot = toy_robot("d");
-    for sampler in [Sampler::Stratified, Sampler::Random] {
-        let o = BuildOptions { sampler, ..opts() };
+    let completion = Some(Frontier {
+        after: 0,
+        ..Frontier::default()
+    });
+    for (sampler, frontier) in [
+        (Sampler::Stratified, None),
+        (Sampler::Random, None),
+        (Sampler::Stratified, completion.clone()),
+        (Sampler::Random, completion),
+    ] {
+        let o = BuildOptions {
+            sampler,
+            frontier: frontier.clone(),
+            ..opts()
+        };
         let run = |threads: usize| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -237,7 +252,8 @@ fn builds_are_deterministic_across_thread_counts() {
                 .install(|| build(&robot, Side::Left, &o, &|_| {}).unwrap().0)
         };
         let (a, b) = (run(1), run(3));
-        assert_eq!(a.payload(), b.payload(), "{sampler:?}");
+        assert_eq!(a.payload(), b.payload(), "{sampler:?} {frontier:?}");
+        assert_eq!(a.meta().frontier_from.is_some(), frontier.is_some());
         let mut ma = a.meta().clone();
         let mut mb = b.meta().clone();
         ma.build_seconds = 0.0;

@@ -12,7 +12,8 @@ use std::time::Instant;
 use trocar::capmap::cache::{cache_dir, cache_path, load_or_build, CacheOutcome};
 use trocar::capmap::file::{self, Expect};
 use trocar::capmap::{
-    build, validate, BuildEvent, BuildOptions, CapabilityMap, GridParams, MirroredMap, Sampler,
+    build, validate, BuildEvent, BuildOptions, CapabilityMap, Frontier, GridParams, MirroredMap,
+    Sampler,
 };
 use trocar::geometry::pose_from_xyz_quat;
 use trocar::robot::{Robot, Side};
@@ -77,8 +78,29 @@ pub struct BuildArgs {
     /// Convergence threshold: stop when a doubling adds less than this fraction of bins.
     #[arg(long, default_value_t = 0.01)]
     growth: f64,
+    #[command(flatten)]
+    frontier: FrontierArgs,
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args, Clone)]
+pub struct FrontierArgs {
+    /// Uniform samples before the completion phase (IK steps into unreached bins next to reached ones).
+    #[arg(long, default_value_t = Frontier::default().after)]
+    frontier_after: u64,
+    /// Uniform sampling only (no completion phase).
+    #[arg(long)]
+    no_frontier: bool,
+}
+
+impl FrontierArgs {
+    fn frontier(&self) -> Option<Frontier> {
+        (!self.no_frontier).then(|| Frontier {
+            after: self.frontier_after,
+            ..Frontier::default()
+        })
+    }
 }
 
 #[derive(Args)]
@@ -144,6 +166,8 @@ pub struct BenchArgs {
     /// Sample this many configurations instead of building to convergence.
     #[arg(long)]
     samples: Option<u64>,
+    #[command(flatten)]
+    frontier: FrontierArgs,
     #[arg(long)]
     json: bool,
 }
@@ -182,8 +206,12 @@ fn on_event(pb: &ProgressBar, quiet: bool) -> impl Fn(BuildEvent) + Sync + '_ {
             pb.set_message(format!("{} bins{g}", point.reachable_bins));
             if !quiet {
                 let line = format!(
-                    "  {:>13} samples  {:>11} reachable bins{g:<12} {:>8} voxels  {:7.1} s",
-                    point.samples, point.reachable_bins, point.reachable_voxels, point.seconds
+                    "  {:>12} uniform {:>12} total samples {:>11} reachable bins{g:<12} {:>8} voxels {:7.1} s",
+                    point.uniform_samples,
+                    point.samples,
+                    point.reachable_bins,
+                    point.reachable_voxels,
+                    point.seconds
                 );
                 // Printed above the bar on a terminal; plain lines otherwise (logs, CI).
                 if pb.is_hidden() {
@@ -203,6 +231,7 @@ fn options(
     sampler: &str,
     seed: u64,
     growth: f64,
+    frontier: Option<Frontier>,
 ) -> Result<BuildOptions> {
     Ok(BuildOptions {
         grid,
@@ -210,6 +239,7 @@ fn options(
         seed,
         samples,
         growth_threshold: growth,
+        frontier,
         ..BuildOptions::default()
     })
 }
@@ -217,7 +247,16 @@ fn options(
 fn build_cmd(a: BuildArgs) -> Result<()> {
     let robot = load_robot(&a.robot)?;
     let side: Side = a.arm.parse()?;
-    let opts = options(a.grid.params(), a.samples, &a.sampler, a.seed, a.growth)?;
+    let opts = options(
+        a.grid.params(),
+        a.samples,
+        &a.sampler,
+        a.seed,
+        a.growth,
+        a.frontier.frontier(),
+    )?;
+    // Refuse a bad grid before announcing the build.
+    opts.grid.validate()?;
     let path = a
         .out
         .clone()
@@ -258,6 +297,12 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
                 "not converged (explicit sample count or cap)"
             }
         );
+        if let Some(from) = report.frontier_from {
+            println!(
+                "completion phase from {from} samples: {} IK-step configurations from {} seeds, {} uniform samples",
+                report.frontier_samples, report.frontier_seeds, report.uniform_samples
+            );
+        }
         println!(
             "{} reachable bins in {} voxels (mean {:.1} of {} orientations per voxel); {:.1} MiB written to {}",
             report.reachable_bins,
@@ -463,6 +508,7 @@ fn bench_cmd(a: BenchArgs) -> Result<()> {
         let opts = BuildOptions {
             grid: a.grid.params(),
             samples: a.samples,
+            frontier: a.frontier.frontier(),
             ..BuildOptions::default()
         };
         eprintln!(

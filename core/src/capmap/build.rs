@@ -13,15 +13,33 @@
 //! - [`Sampler::Random`]: independent uniform samples, full FK and collision check each.
 //!
 //! Parallel on rayon's threads, deterministic for a seed: work units (a pass's value of the first
-//! joint, or a chunk of 65 536 random samples) draw their numbers from the seed and their own
-//! index, and every merge (saturating count sums, representative = minimum of a key that depends
-//! only on the sample) is order-independent.
+//! joint, a chunk of 65 536 random samples, or a chunk of frontier seeds) draw their numbers from
+//! the seed and their own index, and every merge (saturating count sums, representative = minimum
+//! of a key that depends only on the sample, a new bin's seed = its sample of least key, seeds
+//! queued in an order that depends only on the bin) is order-independent.
 //!
-//! Convergence: the reachable-bin count is taken at checkpoints that double the sample count;
-//! the build stops when a doubling grew it by less than `growth_threshold` (1 %), unless an
-//! explicit sample count is given.
+//! Completion ([`Frontier`], on by default): uniform sampling finds the bulk of the reachable bins
+//! quickly, but bins whose preimage in joint space is tiny (workspace boundary, orientations reached
+//! only near joint limits, bins a 4-DoF arm's 4-D pose set only clips) are found at a rate that
+//! falls off slowly with the sample count. So after each uniform stage (from `Frontier::after`
+//! samples on) the build completes the map around what it found: every bin first reached in a
+//! round gives a seed (its sample of least key); for each seed, every neighbour bin (the six
+//! face-adjacent voxels; the nearest lattice directions at the seed's roll and the rolls beside
+//! it; the two adjacent rolls) that is not reached gets a few damped least-squares steps from the
+//! seed's configuration into the neighbour's box (`boxik`). Each iterate is a configuration: FK,
+//! self-collision and D like a uniform sample, recorded when it lands collision-free in an
+//! unreached bin, and seeding the next round. Rounds run until no new bin turns up (a flood fill
+//! of bin space through joint space); an unreached bin gets at most two attempts per stage.
+//! Completion configurations are not uniform, so they mark their bin and voxel reached (count at
+//! least 1) without adding to the counts, which stay counts of uniform samples.
+//!
+//! Convergence: the reachable-bin count is taken at checkpoints that (at least) double the total
+//! count of configurations evaluated (uniform samples and completion iterates alike: each stage
+//! draws as many new uniform samples as all configurations so far, then completes around their
+//! new bins); the build stops when a doubling grew it by less than `growth_threshold` (1 %).
+//! An explicit sample count is a count of uniform samples (the completion adds to it).
 
-use super::grid::Grid;
+use super::grid::{Bin, Grid};
 use super::map::{approach_face, quantize, CapabilityMap, ConvergencePoint, MapMeta, REP_FACES};
 use super::{CapmapError, GridParams, VoxelBox};
 use crate::kinematics::{
@@ -32,7 +50,9 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use rand::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::collections::{HashMap, VecDeque};
+use std::hash::{BuildHasherDefault, Hasher};
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::time::Instant;
 
 /// How joint configurations are drawn.
@@ -82,6 +102,37 @@ pub struct BuildOptions {
     pub max_samples: u64,
     /// Refuse builds whose per-thread accumulators would exceed this many bytes in all.
     pub max_memory: u64,
+    /// Completion phase (adaptive sampling around configurations that reached new bins);
+    /// None: the initial sampler throughout.
+    pub frontier: Option<Frontier>,
+}
+
+/// The completion phase of a build (see the module documentation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Frontier {
+    /// Samples of the initial sampler before the phase starts (it starts at the first checkpoint
+    /// at or after this count).
+    pub after: u64,
+    /// Damped least-squares steps towards each unreached neighbour bin of a seed.
+    pub iterations: u32,
+    /// Aim: the step targets this fraction of the neighbour bin's half-widths (< 1: inside it).
+    pub aim: f64,
+    /// Lattice neighbours of a direction tried as neighbour bins.
+    pub direction_neighbours: usize,
+    /// Seeds per round: new bins found in a round seed the rounds after it.
+    pub round_seeds: usize,
+}
+
+impl Default for Frontier {
+    fn default() -> Self {
+        Frontier {
+            after: 1 << 22,
+            iterations: 3,
+            aim: 0.7,
+            direction_neighbours: 6,
+            round_seeds: 1 << 16,
+        }
+    }
 }
 
 impl Default for BuildOptions {
@@ -95,6 +146,7 @@ impl Default for BuildOptions {
             first_checkpoint: 1 << 22,
             max_samples: 1 << 34,
             max_memory: 12 << 30,
+            frontier: Some(Frontier::default()),
         }
     }
 }
@@ -131,13 +183,65 @@ pub struct BuildReport {
     pub reachable_bins: u64,
     pub reachable_voxels: u64,
     pub payload_bytes: u64,
+    /// Samples at which the completion phase started (None: it did not run).
+    pub frontier_from: Option<u64>,
+    /// Of `samples`: configurations of the completion phase's IK steps, and uniform samples.
+    pub frontier_samples: u64,
+    pub uniform_samples: u64,
+    /// Seeds (configurations of newly reached bins) the completion phase started from.
+    pub frontier_seeds: u64,
 }
 
 const CHUNK: u64 = 1 << 16;
+/// Damping of the completion phase's least-squares steps.
+const LAMBDA: f64 = 1e-3;
+/// Attempts of the completion phase per unreached bin and stage.
+const MAX_TRIES: u8 = 2;
+/// Frontier seeds per work unit.
+const SEED_CHUNK: usize = 256;
+/// Sample ids of frontier samples (for the representative keys) have this bit set.
+const FRONTIER_ID: u64 = 1 << 63;
+
+/// Hasher for bin indices (already well spread after a mix).
+#[derive(Default)]
+struct BinHasher(u64);
+
+impl Hasher for BinHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = splitmix(self.0 ^ b as u64);
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = splitmix(self.0 ^ x);
+    }
+}
+
+/// A bin first reached in the current round: its sample of least key so far.
+#[derive(Clone, Copy)]
+struct NewBin {
+    key: u64,
+    q: [f64; MAX_DOF],
+}
+
+/// A frontier seed: a configuration that reached a new bin, and the bin.
+#[derive(Clone, Copy)]
+struct Seed {
+    bin: u64,
+    q: [f32; MAX_DOF],
+}
+
+/// Whether sample (ka, qa) precedes (kb, qb): by key, ties by the configuration's bits.
+fn precedes(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> bool {
+    (ka, qa.map(f64::to_bits)) < (kb, qb.map(f64::to_bits))
+}
 /// Samples counted at once (see [`Acc::flush`]).
 const BATCH: usize = 64;
 /// Largest arm handled.
-const MAX_DOF: usize = 12;
+use super::boxik::{BoxTarget, MAX_DOF};
 
 /// A collision-free sample waiting to be counted.
 #[derive(Clone, Copy)]
@@ -172,6 +276,27 @@ struct Ctx<'a> {
     n: Vec<usize>,
     pass: u64,
     subtree: Vec<u64>,
+    /// Bins reached before the current round (bitset; empty without a frontier phase). Written
+    /// only between rounds.
+    reached: &'a [AtomicU64],
+    /// Attempts of the completion phase at each unreached bin in this stage (written only between
+    /// rounds): a bin gets at most `MAX_TRIES` attempts per stage, from different seeds.
+    tries: &'a [AtomicU8],
+    /// Lattice neighbours of each direction, and the direction cells' inscribed radius.
+    dir_nbrs: Vec<Vec<u16>>,
+    dir_half: f64,
+}
+
+impl Ctx<'_> {
+    #[inline]
+    fn was_reached(&self, bin: usize) -> bool {
+        self.reached[bin / 64].load(Ordering::Relaxed) >> (bin % 64) & 1 == 1
+    }
+
+    #[inline]
+    fn tried_out(&self, bin: usize) -> bool {
+        self.tries[bin].load(Ordering::Relaxed) >= MAX_TRIES
+    }
 }
 
 /// Per-thread accumulator over the build box.
@@ -189,6 +314,22 @@ struct Acc {
     cs: CollisionScratch,
     q: Vec<f64>,
     sc: Vec<Vec<(f64, f64, f64)>>,
+    /// Collect samples in bins not in `Ctx::reached` (frontier seeds) during this round.
+    collect: bool,
+    /// Whether samples are uniform (they add to the counts) or targeted (they only mark a bin
+    /// and its voxel reached: count at least 1).
+    uniform: bool,
+    new_bins: HashMap<u64, NewBin, BuildHasherDefault<BinHasher>>,
+    jac: nalgebra::Matrix6xX<f64>,
+    jac0: nalgebra::Matrix6xX<f64>,
+    normal0: super::boxik::Normal,
+    fk0: ArmScratch,
+    /// Bins this thread tried to reach in the current round.
+    attempted: Vec<u64>,
+    /// Bins and voxels reached by targeted (completion) samples: bitsets, merged by OR, so a
+    /// bin's count stays its uniform count (at least 1 when marked) whatever the threads.
+    marks: Vec<u64>,
+    vox_marks: Vec<u64>,
 }
 
 impl Acc {
@@ -216,6 +357,20 @@ impl Acc {
             cs: CollisionScratch::default(),
             q: vec![0.0; dof],
             sc: ctx.n.iter().map(|&n| Vec::with_capacity(n)).collect(),
+            collect: false,
+            uniform: true,
+            new_bins: HashMap::default(),
+            jac: nalgebra::Matrix6xX::zeros(dof),
+            jac0: nalgebra::Matrix6xX::zeros(dof),
+            normal0: super::boxik::Normal::default(),
+            fk0: ArmScratch::new(ctx.arm),
+            attempted: Vec::new(),
+            marks: if ctx.reached.is_empty() {
+                Vec::new()
+            } else {
+                vec![0; (v * ctx.o).div_ceil(64)]
+            },
+            vox_marks: vec![0; v.div_ceil(64)],
         }
     }
 
@@ -244,6 +399,9 @@ impl Acc {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
             _mm_prefetch::<_MM_HINT_T0>(self.counts.as_ptr().add(bin) as *const i8);
             _mm_prefetch::<_MM_HINT_T0>(self.rep_key.as_ptr().add(slot) as *const i8);
+            if self.collect {
+                _mm_prefetch::<_MM_HINT_T0>(ctx.reached.as_ptr().add(bin / 64) as *const i8);
+            }
         }
         let mut q = [0.0; MAX_DOF];
         q[..self.q.len()].copy_from_slice(&self.q);
@@ -262,13 +420,31 @@ impl Acc {
     /// Count the pending samples.
     fn flush(&mut self, ctx: &Ctx) {
         for p in &self.pending {
-            let c = &mut self.counts[p.bin];
-            *c = c.saturating_add(1);
+            if self.uniform {
+                let c = &mut self.counts[p.bin];
+                *c = c.saturating_add(1);
+            } else {
+                self.marks[p.bin / 64] |= 1 << (p.bin % 64);
+            }
+            if self.collect && !ctx.was_reached(p.bin) {
+                let e = self.new_bins.entry(p.bin as u64).or_insert(NewBin {
+                    key: u64::MAX,
+                    q: [f64::INFINITY; MAX_DOF],
+                });
+                if precedes(p.key, &p.q, e.key, &e.q) {
+                    e.key = p.key;
+                    e.q = p.q;
+                }
+            }
         }
         let dof = self.q.len();
         for p in &self.pending {
             let v = p.voxel as usize;
-            self.vox[v] = self.vox[v].saturating_add(1);
+            if self.uniform {
+                self.vox[v] = self.vox[v].saturating_add(1);
+            } else {
+                self.vox_marks[v / 64] |= 1 << (v % 64);
+            }
             let slot = p.slot as usize;
             if p.key < self.rep_key[slot] {
                 self.rep_key[slot] = p.key;
@@ -296,6 +472,127 @@ impl Acc {
                 continue;
             }
             self.record(ctx, &f, id);
+        }
+    }
+
+    /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
+    /// the nearest lattice directions at the seed's roll, the two adjacent rolls) that was not
+    /// reached before the round gets `iterations` damped least-squares steps from the seed's
+    /// configuration towards the neighbour's box. Every iterate is a configuration: FK'd and
+    /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
+    /// reached before the round.
+    fn frontier_unit(&mut self, ctx: &Ctx, fr: &Frontier, seeds: &[Seed], first: u64) {
+        let arm = ctx.arm;
+        let g = ctx.grid;
+        let dof = arm.dof();
+        let rolls = g.params.rolls;
+        let mut nbrs = [0u64; 6 + 16 * 3 + 2];
+        for (i, sd) in seeds.iter().enumerate() {
+            let id0 = (first + i as u64) * 64 * fr.iterations as u64;
+            let b = g.bin(sd.bin);
+            for j in 0..dof {
+                self.q[j] = sd.q[j] as f64;
+            }
+            let f0 = fk_all(arm, &mut self.fk0, &self.q);
+            // Neighbour bins.
+            let mut m = 0;
+            let c = g.voxel_coords(b.voxel);
+            for a in 0..3 {
+                for s in [-1, 1] {
+                    let mut cc = c;
+                    cc[a] += s;
+                    if let Some(v) = g.voxel_number(cc) {
+                        nbrs[m] = g.index(Bin {
+                            voxel: v,
+                            orientation: b.orientation,
+                        });
+                        m += 1;
+                    }
+                }
+            }
+            let (k, r) = g.split(b.orientation);
+            let x: nalgebra::Vector3<f64> = f0.r.column(0).into();
+            let y: nalgebra::Vector3<f64> = f0.r.column(1).into();
+            for &k2 in ctx.dir_nbrs[k as usize].iter().take(16) {
+                // The seed's roll seen from the neighbour direction, and the rolls beside it.
+                let r2 = g.roll_bin(g.roll_of(k2 as usize, &x, &y));
+                let around = if rolls > 2 {
+                    [0, 1, rolls - 1]
+                } else {
+                    [0, 0, 0]
+                };
+                for (i, dr) in around.into_iter().enumerate() {
+                    if i > 0 && dr == 0 {
+                        continue;
+                    }
+                    nbrs[m] = g.index(Bin {
+                        voxel: b.voxel,
+                        orientation: k2 as u32 * rolls + (r2 + dr) % rolls,
+                    });
+                    m += 1;
+                }
+            }
+            if rolls > 1 {
+                for r2 in [(r + 1) % rolls, (r + rolls - 1) % rolls] {
+                    nbrs[m] = g.index(Bin {
+                        voxel: b.voxel,
+                        orientation: k * rolls + r2,
+                    });
+                    m += 1;
+                }
+            }
+            let (mut factored, mut seed_ok) = (false, false);
+            for (t, &nb) in nbrs[..m].iter().enumerate() {
+                let nbi = nb as usize;
+                // (Not this thread's own counts: which thread runs which seed must not matter.)
+                if ctx.was_reached(nbi) || ctx.tried_out(nbi) {
+                    continue;
+                }
+                self.attempted.push(nb);
+                let target = BoxTarget::new(g, g.bin(nb), ctx.dir_half, fr.aim);
+                for j in 0..dof {
+                    self.q[j] = sd.q[j] as f64;
+                }
+                let mut e = target.residual(&f0);
+                for it in 0..fr.iterations {
+                    let ok = if it == 0 {
+                        // The seed's factor serves every neighbour's first step.
+                        if !factored {
+                            factored = true;
+                            seed_ok = self.normal0.factor(
+                                arm,
+                                &self.fk0,
+                                &mut self.jac0,
+                                target.w,
+                                LAMBDA,
+                            );
+                        }
+                        seed_ok
+                            && self
+                                .normal0
+                                .step(arm, &self.jac0, target.w, &e, &mut self.q)
+                    } else {
+                        target.step(arm, &self.fk, &mut self.jac, &e, LAMBDA, &mut self.q)
+                    };
+                    if !ok {
+                        break;
+                    }
+                    let f = fk_all(arm, &mut self.fk, &self.q);
+                    self.samples += 1;
+                    let Some(hit) = g.discretize_frame(&f) else {
+                        break;
+                    };
+                    let hit = g.index(hit);
+                    if !ctx.was_reached(hit as usize) && !ctx.coll.check(&self.fk, &mut self.cs) {
+                        let id = FRONTIER_ID | (id0 + t as u64 * fr.iterations as u64 + it as u64);
+                        self.record(ctx, &f, id);
+                    }
+                    if hit == nb {
+                        break;
+                    }
+                    e = target.residual(&f);
+                }
+            }
         }
     }
 
@@ -365,6 +662,12 @@ impl Acc {
         for (a, b) in self.vox.iter_mut().zip(&o.vox) {
             *a = a.saturating_add(*b);
         }
+        for (a, b) in self.marks.iter_mut().zip(&o.marks) {
+            *a |= *b;
+        }
+        for (a, b) in self.vox_marks.iter_mut().zip(&o.vox_marks) {
+            *a |= *b;
+        }
         let dof = self.q.len();
         for s in 0..self.rep_key.len() {
             let (ka, kb) = (self.rep_key[s], o.rep_key[s]);
@@ -382,34 +685,103 @@ impl Acc {
     }
 }
 
-/// Non-zero bytes of `w`.
-#[inline]
-fn nonzero_bytes(w: u64) -> u32 {
-    const L: u64 = 0x7f7f_7f7f_7f7f_7f7f;
-    let t = !(((w & L) + L) | w | L);
-    8 - t.count_ones()
-}
-
 /// Reachable bins and voxels of the union of the accumulators.
 fn union_counts(accs: &[Acc]) -> (u64, u64) {
-    let n = accs[0].counts.len();
-    let mut bins = 0u64;
-    let mut i = 0;
-    while i + 8 <= n {
-        let mut w = 0u64;
-        for a in accs {
-            w |= u64::from_le_bytes(a.counts[i..i + 8].try_into().expect("8 bytes"));
-        }
-        bins += nonzero_bytes(w) as u64;
-        i += 8;
-    }
-    bins += (i..n)
-        .filter(|&j| accs.iter().any(|a| a.counts[j] != 0))
-        .count() as u64;
+    let words = accs[0].counts.len().div_ceil(64);
+    let bins = (0..words)
+        .map(|w| reached_word(accs, w).count_ones() as u64)
+        .sum();
     let voxels = (0..accs[0].vox.len())
-        .filter(|&v| accs.iter().any(|a| a.vox[v] != 0))
+        .filter(|&v| accs.iter().any(|a| voxel_reached(a, v)))
         .count() as u64;
     (bins, voxels)
+}
+
+fn voxel_reached(a: &Acc, v: usize) -> bool {
+    a.vox[v] != 0 || a.vox_marks[v / 64] >> (v % 64) & 1 == 1
+}
+
+/// Reached bins `64 w .. 64 w + 64` of the union of the accumulators (counts or marks).
+fn reached_word(accs: &[Acc], w: usize) -> u64 {
+    let n = accs[0].counts.len();
+    let lo = w * 64;
+    let hi = (lo + 64).min(n);
+    let mut bits = 0u64;
+    let mut i = lo;
+    while i + 8 <= hi {
+        let mut x = 0u64;
+        for a in accs {
+            x |= u64::from_le_bytes(a.counts[i..i + 8].try_into().expect("8 bytes"));
+        }
+        // High bit of every non-zero byte, gathered into 8 bits (byte k -> bit k).
+        const L: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+        let h = (((x & L) + L) | x) & !L;
+        bits |= ((h >> 7).wrapping_mul(0x0102_0408_1020_4080) >> 56) << (i - lo);
+        i += 8;
+    }
+    for j in i..hi {
+        if accs.iter().any(|a| a.counts[j] != 0) {
+            bits |= 1 << (j - lo);
+        }
+    }
+    for a in accs {
+        bits |= a.marks.get(w).copied().unwrap_or(0);
+    }
+    bits
+}
+
+/// Run work units `0..units` on the accumulators (one rayon task each, units handed out by an
+/// atomic counter), flushing each unit's pending samples and reporting progress.
+fn run_units<F>(
+    ctx: &Ctx,
+    accs: &mut [Acc],
+    done: &AtomicU64,
+    progress: &(dyn Fn(BuildEvent) + Sync),
+    units: u64,
+    work: F,
+) where
+    F: Fn(&mut Acc, u64) + Sync,
+{
+    let counter = AtomicU64::new(0);
+    rayon::scope(|s| {
+        for acc in accs.iter_mut() {
+            let (counter, work) = (&counter, &work);
+            s.spawn(move |_| loop {
+                let u = counter.fetch_add(1, Ordering::Relaxed);
+                if u >= units {
+                    break;
+                }
+                let before = acc.samples;
+                work(acc, u);
+                acc.flush(ctx);
+                let n = acc.samples - before;
+                let total = done.fetch_add(n, Ordering::Relaxed) + n;
+                progress(BuildEvent::Progress { samples: total });
+            });
+        }
+    });
+}
+
+/// Set `reached` to the union of the accumulators' reached bins.
+fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
+    use rayon::prelude::*;
+    reached
+        .par_iter()
+        .enumerate()
+        .for_each(|(w, r)| r.store(reached_word(accs, w), Ordering::Relaxed));
+}
+
+/// The bins the accumulators found new in the round, each with its sample of least key, in bin
+/// order (empties the accumulators' lists).
+fn take_new_bins(accs: &mut [Acc]) -> Vec<(u64, [f64; MAX_DOF])> {
+    let mut all: Vec<(u64, NewBin)> = accs.iter_mut().flat_map(|a| a.new_bins.drain()).collect();
+    all.sort_unstable_by(|a, b| {
+        a.0.cmp(&b.0).then_with(|| {
+            (a.1.key, a.1.q.map(f64::to_bits)).cmp(&(b.1.key, b.1.q.map(f64::to_bits)))
+        })
+    });
+    all.dedup_by_key(|e| e.0);
+    all.into_iter().map(|(b, n)| (b, n.q)).collect()
 }
 
 /// Points per joint of a stratified pass of about `target` samples (in proportion to the ranges).
@@ -466,6 +838,13 @@ pub fn build(
             "the sample count must be positive".into(),
         ));
     }
+    if let Some(fr) = &opts.frontier {
+        if fr.iterations == 0 || fr.round_seeds == 0 || !(fr.aim > 0.0 && fr.aim <= 1.0) {
+            return Err(CapmapError::BadOptions(format!(
+                "frontier: iterations and round_seeds must be positive and aim in (0, 1] ({fr:?})"
+            )));
+        }
+    }
     let arm = robot.arm(side);
     if arm.dof() > MAX_DOF {
         return Err(CapmapError::BadOptions(format!(
@@ -476,6 +855,7 @@ pub fn build(
     let grid = Grid::for_arm(opts.grid, arm)?;
     let threads = rayon::current_num_threads().max(1);
     let bytes = grid.bin_count()
+        + grid.bin_count() / 8 * opts.frontier.is_some() as u64
         + grid.voxel_count() as u64 * (4 + REP_FACES as u64 * (8 + 2 * arm.dof() as u64));
     if bytes * threads as u64 > opts.max_memory {
         return Err(CapmapError::BadOptions(format!(
@@ -499,6 +879,16 @@ pub fn build(
         subtree[j] = subtree[j + 1] * n[j + 1] as u64;
     }
     let pass = subtree[0] * n[0] as u64;
+    let reached: Vec<AtomicU64> = match opts.frontier {
+        Some(_) => (0..grid.bin_count().div_ceil(64))
+            .map(|_| AtomicU64::new(0))
+            .collect(),
+        None => Vec::new(),
+    };
+    let tries: Vec<AtomicU8> = match opts.frontier {
+        Some(_) => (0..grid.bin_count()).map(|_| AtomicU8::new(0)).collect(),
+        None => Vec::new(),
+    };
     let ctx = Ctx {
         arm,
         coll: &coll,
@@ -508,6 +898,16 @@ pub fn build(
         n,
         pass,
         subtree,
+        reached: &reached,
+        tries: &tries,
+        dir_nbrs: super::boxik::direction_neighbours(
+            grid.lattice().directions(),
+            opts.frontier
+                .as_ref()
+                .map_or(0, |f| f.direction_neighbours)
+                .min(grid.params.directions as usize - 1),
+        ),
+        dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
@@ -518,49 +918,102 @@ pub fn build(
     let mut accs: Vec<Acc> = (0..threads).map(|_| Acc::new(&ctx)).collect();
     let done = AtomicU64::new(0);
     let mut curve: Vec<ConvergencePoint> = Vec::new();
-    let mut at = 0u64; // work units done
+    let mut at = 0u64; // work units of the initial sampler done
     let mut next = match explicit {
         Some(e) => first.min(e),
         None => first,
     };
     let mut converged = false;
+    // Completion phase state.
+    let mut frontier_from: Option<u64> = None;
+    let mut queue: VecDeque<Seed> = VecDeque::new();
+    let mut round: Vec<Seed> = Vec::new();
+    let mut seeds_done = 0u64;
+    let mut frontier_samples = 0u64;
+    let mut uniform_samples = 0u64;
     loop {
         progress(BuildEvent::Stage {
             from: at * unit_samples,
             to: next * unit_samples,
         });
+        // With a completion phase, every new bin's sample of least key becomes a seed.
+        if opts.frontier.is_some() && at > 0 {
+            mark_reached(&accs, &reached);
+        }
+        for a in accs.iter_mut() {
+            a.collect = opts.frontier.is_some();
+            a.uniform = true;
+        }
         // Work units of this stage: stratified = (pass, first-joint value); random = chunks.
         let (u0, u1) = match opts.sampler {
             Sampler::Stratified => (at * ctx.n[0] as u64, next * ctx.n[0] as u64),
             Sampler::Random => (at / CHUNK, next.div_ceil(CHUNK)),
         };
-        let counter = AtomicU64::new(u0);
         let end_sample = next;
-        rayon::scope(|s| {
-            for acc in accs.iter_mut() {
-                let (ctx, counter, done) = (&ctx, &counter, &done);
-                s.spawn(move |_| loop {
-                    let u = counter.fetch_add(1, Ordering::Relaxed);
-                    if u >= u1 {
-                        break;
-                    }
-                    let before = acc.samples;
-                    match opts.sampler {
-                        Sampler::Stratified => acc.stratified_unit(ctx, u),
-                        Sampler::Random => acc.random_unit(ctx, u, end_sample),
-                    }
-                    acc.flush(ctx);
-                    let total = done.fetch_add(acc.samples - before, Ordering::Relaxed)
-                        + acc.samples
-                        - before;
-                    progress(BuildEvent::Progress { samples: total });
-                });
-            }
-        });
+        let before = done.load(Ordering::Relaxed);
+        run_units(
+            &ctx,
+            &mut accs,
+            &done,
+            progress,
+            u1 - u0,
+            |acc, u| match opts.sampler {
+                Sampler::Stratified => acc.stratified_unit(&ctx, u0 + u),
+                Sampler::Random => acc.random_unit(&ctx, u0 + u, end_sample),
+            },
+        );
+        uniform_samples += done.load(Ordering::Relaxed) - before;
         at = next;
+        if let Some(fr) = &opts.frontier {
+            mark_reached(&accs, &reached);
+            // Seeds in bin order (fixed by the bins alone, and local in memory).
+            queue.extend(take_new_bins(&mut accs).into_iter().map(|(bin, q)| Seed {
+                bin,
+                q: q.map(|v| v as f32),
+            }));
+            if at * unit_samples >= fr.after {
+                frontier_from.get_or_insert(done.load(Ordering::Relaxed));
+                // Complete: rounds of IK steps from the seeds until no new bin turns up.
+                for a in accs.iter_mut() {
+                    a.uniform = false;
+                }
+                while !queue.is_empty() {
+                    let before = done.load(Ordering::Relaxed);
+                    let n = queue.len().min(fr.round_seeds);
+                    round.clear();
+                    round.extend(queue.drain(..n));
+                    let first_seed = seeds_done;
+                    let units = round.len().div_ceil(SEED_CHUNK) as u64;
+                    run_units(&ctx, &mut accs, &done, progress, units, |acc, u| {
+                        let a = u as usize * SEED_CHUNK;
+                        let b = (a + SEED_CHUNK).min(round.len());
+                        acc.frontier_unit(&ctx, fr, &round[a..b], first_seed + a as u64);
+                    });
+                    seeds_done += n as u64;
+                    frontier_samples += done.load(Ordering::Relaxed) - before;
+                    for a in accs.iter_mut() {
+                        for &b in &a.attempted {
+                            tries[b as usize].fetch_add(1, Ordering::Relaxed);
+                        }
+                        a.attempted.clear();
+                    }
+                    for (bin, q) in take_new_bins(&mut accs) {
+                        reached[bin as usize / 64].fetch_or(1 << (bin % 64), Ordering::Relaxed);
+                        queue.push_back(Seed {
+                            bin,
+                            q: q.map(|v| v as f32),
+                        });
+                    }
+                }
+                for t in &tries {
+                    t.store(0, Ordering::Relaxed);
+                }
+            }
+        }
         let (bins, voxels) = union_counts(&accs);
         let point = ConvergencePoint {
             samples: done.load(Ordering::Relaxed),
+            uniform_samples,
             reachable_bins: bins,
             reachable_voxels: voxels,
             seconds: t0.elapsed().as_secs_f64(),
@@ -585,7 +1038,10 @@ pub fn build(
                 if at >= max_units {
                     break;
                 }
-                next = (at * 2).min(max_units);
+                // Double the total: as many new uniform samples as all configurations so far
+                // (their completion adds more, so a stage at least doubles the count).
+                let total = done.load(Ordering::Relaxed);
+                next = (at + total.div_ceil(unit_samples).max(at)).min(max_units);
             }
         }
     }
@@ -618,6 +1074,8 @@ pub fn build(
         converged,
         growth_threshold: opts.growth_threshold,
         convergence: curve.clone(),
+        frontier: opts.frontier.clone().filter(|_| frontier_from.is_some()),
+        frontier_from,
         reachable_bins: 0,
         reachable_voxels: 0,
         build_seconds: 0.0,
@@ -639,6 +1097,10 @@ pub fn build(
         reachable_bins: m.reachable_bins,
         reachable_voxels: m.reachable_voxels,
         payload_bytes: map.payload_len() as u64,
+        frontier_from,
+        frontier_samples,
+        uniform_samples,
+        frontier_seeds: seeds_done,
     };
     Ok((map, report))
 }
@@ -651,7 +1113,7 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
     let mut lo = [i32::MAX; 3];
     let mut hi = [i32::MIN; 3];
     for v in 0..grid.voxel_count() {
-        if acc.vox[v] > 0 {
+        if voxel_reached(acc, v) {
             let c = grid.voxel_coords(v as u32);
             for a in 0..3 {
                 lo[a] = lo[a].min(c[a]);
@@ -681,15 +1143,21 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
         let v = grid
             .voxel_number(c)
             .expect("the cropped box lies in the build box") as usize;
-        if acc.vox[v] == 0 {
+        if !voxel_reached(acc, v) {
             continue;
         }
         voxel_index[nv as usize] = voxel_coords.len() as u32;
         voxel_coords.push(nv);
-        voxel_counts.push(acc.vox[v]);
+        voxel_counts.push(acc.vox[v].max(1));
         let row = &acc.counts[v * o..(v + 1) * o];
         let mut bits = vec![0u64; words];
         for (ori, &n) in row.iter().enumerate() {
+            let k = v * o + ori;
+            let marked = acc
+                .marks
+                .get(k / 64)
+                .is_some_and(|m| m >> (k % 64) & 1 == 1);
+            let n = if n == 0 && marked { 1 } else { n };
             if n > 0 {
                 bits[ori / 64] |= 1 << (ori % 64);
                 bin_counts.push(n);
@@ -747,7 +1215,7 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
         &voxel_counts,
         &voxel_rank,
         &voxel_bits,
-        &bin_counts,
+        &super::map::pack_counts(&bin_counts),
         &reps,
         &inverse_bits,
         &inverse_rot,

@@ -14,6 +14,7 @@
 //!
 //! "Unreachable" is an outcome ([`Lookup::reachable`] is false), never an error.
 
+mod boxik;
 pub mod build;
 pub mod cache;
 pub mod direction;
@@ -25,7 +26,7 @@ pub mod mirror;
 pub mod stats;
 pub mod validate;
 
-pub use build::{build, BuildEvent, BuildOptions, BuildReport, Sampler};
+pub use build::{build, BuildEvent, BuildOptions, BuildReport, Frontier, Sampler};
 pub use direction::DirectionLattice;
 pub use grid::{Bin, Grid, GridParams, VoxelBox};
 pub use inverse::{InverseEntry, InverseMap, OrientationGroup};

@@ -1,19 +1,18 @@
 //! Checks of a map against the kinematics it summarizes:
 //! - [`recall`]: end-effector poses of random collision-free configurations fall in reachable bins;
-//! - [`precision`]: IK towards random reachable bins' centres ends within the bin's half-widths;
+//! - [`precision`]: IK into random reachable bins (a pose within the bin's half-widths) succeeds;
 //! - [`beyond_reach`]: poses farther from the shoulder than the arm's reach are unreachable.
 //!
 //! Each works for the map's own arm and, through [`MirroredMap`], for the other arm.
 
+use super::boxik::BoxTarget;
 use super::grid::Bin;
 use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
 use crate::geometry::mirror_y;
-use crate::kinematics::{
-    fk, fk_all, jacobian, ArmChain, ArmScratch, CollisionScratch, SelfCollision,
-};
+use crate::kinematics::{fk, fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
 use crate::robot::{Robot, Side};
-use nalgebra::{Isometry3, Matrix6xX, Rotation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Isometry3, Matrix6xX, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::Serialize;
@@ -116,49 +115,61 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
     unreachable!("rank {i} is past the reachable bins")
 }
 
-/// For `n` uniformly drawn reachable bins of `map` (its own arm): IK to the bin centre within the
-/// bin's half-widths. Damped least squares towards the centre pose (orientation weighted by
-/// half-voxel / roll half-width), seeded by the bin's representative configuration, then the
-/// voxel's other representatives, then random configurations; success when an iterate is
-/// collision-free and D puts it in the bin (position within the voxel, direction within the
-/// lattice cell, roll within the roll bin). A box-shaped tolerance, because a ball around the
-/// centre misses most bins of a 4-DoF arm, whose reachable poses form a 4-D set in 6-D.
+/// For `n` uniformly drawn reachable bins of `map` (its own arm): IK into the bin, i.e. to a pose
+/// within the bin's half-widths of its centre (any pose inside the bin is a solution: for a 4-DoF
+/// arm the reachable poses form a 4-D set in 6-D, which may cross a bin away from its centre).
+/// Damped least squares on the distance to the bin's box (position per axis beyond the half
+/// voxel, approach direction beyond the direction cell's inscribed radius, roll beyond the half
+/// roll bin; see `boxik`), seeded by the bin's representative configuration, then the voxel's
+/// other representatives, then those of the 26 surrounding voxels, then random configurations;
+/// success when an iterate is
+/// collision-free and D puts it in the bin.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
     let side = map.arm();
     let arm = robot.arm(side);
     let coll = SelfCollision::new(robot, side);
     let g = map.grid();
     let (pos_tol, roll_half) = g.half_widths();
-    let ang_tol = roll_half.min(inscribed_radius(map));
+    let dir_half = inscribed_radius(map);
+    let ang_tol = roll_half.min(dir_half);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut s = ArmScratch::new(arm);
     let mut cs = CollisionScratch::default();
     let mut jac = Matrix6xX::zeros(arm.dof());
     let total = map.reachable_bin_count();
     let (mut solved, mut from_rep) = (0u64, 0u64);
-    let w = pos_tol / ang_tol;
     for _ in 0..n {
         let b = nth_reachable_bin(map, rng.random_range(0..total));
-        let target = g.center(b);
+        let target = BoxTarget::new(g, b, dir_half, 0.95);
         let mut seeds: Vec<Vec<f64>> = Vec::new();
         seeds.extend(map.representative(b));
         if let Some(c) = map.compact_id(b.voxel) {
             seeds.extend((0..REP_FACES).filter_map(|f| map.representative_face(c, f)));
         }
         let reps = seeds.len();
-        for _ in 0..16 {
+        // Then the representatives of the 26 surrounding voxels for the bin's direction.
+        let centre = g.voxel_coords(b.voxel);
+        for d in 0..27 {
+            let off = [d / 9 - 1, d / 3 % 3 - 1, d % 3 - 1];
+            if off == [0, 0, 0] {
+                continue;
+            }
+            let c = [centre[0] + off[0], centre[1] + off[1], centre[2] + off[2]];
+            let near = g.voxel_number(c).map(|voxel| Bin {
+                voxel,
+                orientation: b.orientation,
+            });
+            seeds.extend(near.and_then(|nb| map.representative(nb)));
+        }
+        for _ in 0..48 {
             seeds.push(
                 (0..arm.dof())
                     .map(|j| rng.random_range(arm.lower[j]..=arm.upper[j]))
                     .collect(),
             );
         }
-        let mut inside = |q: &[f64], s: &mut ArmScratch| {
-            let f = fk_all(arm, s, q);
-            g.discretize_frame(&f) == Some(b) && !coll.check(s, &mut cs)
-        };
         for (k, q0) in seeds.iter().enumerate() {
-            if descend(arm, &mut s, &mut jac, &target, w, q0, &mut inside) {
+            if into_bin(arm, &coll, &mut s, &mut cs, &mut jac, &target, b, g, q0) {
                 solved += 1;
                 from_rep += (k == 0 && reps > 0) as u64;
                 break;
@@ -175,73 +186,49 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
     }
 }
 
-/// Damped least squares from `q0` towards `target` (orientation weighted by `w` m/rad); true as
-/// soon as an iterate satisfies `inside`.
-fn descend(
+/// Box-distance damped least squares from `q0` into bin `b`: true as soon as an iterate is
+/// collision-free and in the bin.
+#[allow(clippy::too_many_arguments)]
+fn into_bin(
     arm: &ArmChain,
+    coll: &SelfCollision,
     s: &mut ArmScratch,
+    cs: &mut CollisionScratch,
     jac: &mut Matrix6xX<f64>,
-    target: &Isometry3<f64>,
-    w: f64,
+    target: &BoxTarget,
+    b: Bin,
+    g: &super::grid::Grid,
     q0: &[f64],
-    inside: &mut dyn FnMut(&[f64], &mut ArmScratch) -> bool,
 ) -> bool {
-    let n = arm.dof();
     let mut q = q0.to_vec();
-    let rt = target.rotation.to_rotation_matrix();
     let mut lambda = 1e-3;
     let mut last = f64::INFINITY;
     for _ in 0..60 {
-        if inside(&q, s) {
+        let f = fk_all(arm, s, &q);
+        if g.discretize_frame(&f) == Some(b) && !coll.check(s, cs) {
             return true;
         }
-        // `inside` left the FK of q in s.
-        let f = &s.base_from_ee;
-        let dp = target.translation.vector - f.p;
-        let rerr = Rotation3::from_matrix_unchecked(rt.matrix() * f.r.transpose()).scaled_axis();
-        let e = Vector6::new(dp.x, dp.y, dp.z, w * rerr.x, w * rerr.y, w * rerr.z);
-        let cost = e.norm_squared();
+        let e = target.residual(&f);
+        let cost: f64 = e.iter().map(|x| x * x).sum();
         lambda = if cost < last {
             (lambda * 0.5_f64).max(1e-6)
         } else {
             lambda * 4.0
         };
         last = cost;
-        jacobian(arm, s, jac);
-        for c in 0..n {
-            for r in 3..6 {
-                jac[(r, c)] *= w;
-            }
-        }
-        let jt = jac.transpose();
-        let mut a = &jt * &*jac;
-        for i in 0..n {
-            a[(i, i)] += lambda * (1.0 + a[(i, i)]);
-        }
-        let Some(dq) = a.cholesky().map(|c| c.solve(&(&jt * e))) else {
+        let before = q.clone();
+        if !target.step(arm, s, jac, &e, lambda, &mut q) || before == q {
             return false;
-        };
-        if dq.norm() < 1e-9 {
-            return false;
-        }
-        for i in 0..n {
-            q[i] = (q[i] + dq[i]).clamp(arm.lower[i], arm.upper[i]);
         }
     }
-    inside(&q, s)
+    let f = fk_all(arm, s, &q);
+    g.discretize_frame(&f) == Some(b) && !coll.check(s, cs)
 }
 
 /// Half the smallest angle between two lattice directions (a lower bound of every direction
 /// cell's inscribed radius).
 pub fn inscribed_radius(map: &CapabilityMap) -> f64 {
-    let d = map.grid().lattice().directions();
-    let mut best = std::f64::consts::PI;
-    for i in 0..d.len() {
-        for j in i + 1..d.len() {
-            best = best.min(d[i].dot(&d[j]).clamp(-1.0, 1.0).acos());
-        }
-    }
-    best / 2.0
+    super::boxik::inscribed_radius(map.grid().lattice().directions())
 }
 
 /// A uniformly distributed unit vector (rejection sampling in the unit ball).

@@ -37,12 +37,11 @@ fn arm(side: &str, y: f64) -> String {
 pub fn toy_robot(tag: &str) -> Robot {
     let urdf = TOY_URDF.replace("ARMS", &(arm("left", 0.18) + &arm("right", -0.18)))
         + &format!("<!-- {tag} -->\n");
-    let yaml = format!(
-        r#"name: toy
+    let yaml = r#"name: toy
 urdf: toy.urdf
 base_frame: pelvis
 standing_base_height: 1.0
-footprint: {{ length: 0.3, width: 0.5 }}
+footprint: { length: 0.3, width: 0.5 }
 arms:
   left:
     tip_link: left_hand
@@ -57,9 +56,8 @@ arms:
 allowed_collisions:
   - [pelvis, left_upper]
   - [pelvis, right_upper]
-"#
-    );
-    let cfg = RobotConfig::from_yaml(&yaml, Path::new("toy.yaml")).unwrap();
+"#;
+    let cfg = RobotConfig::from_yaml(yaml, Path::new("toy.yaml")).unwrap();
     Robot::from_parts(cfg, &urdf, &|_| None).unwrap()
 }
 

@@ -64,8 +64,23 @@ fn slices(
         let index = (shoulder[axis] / h).floor() as i32;
         let cells = map.slice(axis, index);
         let s = map.stats(None);
+        // Equal scales on both axes (square voxels): widen the shorter range about its centre.
+        let (pw, ph) = panel.dim_in_pixel();
+        let (lw, lh) = if text {
+            (48 + 24, 36 + 24 + 30)
+        } else {
+            (24, 24)
+        };
+        let (w, hh) = (
+            (pw as f64 - lw as f64).max(1.0),
+            (ph as f64 - lh as f64).max(1.0),
+        );
         let (u0, u1) = (s.extent_min[u] - h, s.extent_max[u] + h);
         let (v0, v1) = (s.extent_min[v] - h, s.extent_max[v] + h);
+        let scale = ((u1 - u0) / w).max((v1 - v0) / hh);
+        let (uc, vc) = ((u0 + u1) / 2.0, (v0 + v1) / 2.0);
+        let (u0, u1) = (uc - scale * w / 2.0, uc + scale * w / 2.0);
+        let (v0, v1) = (vc - scale * hh / 2.0, vc + scale * hh / 2.0);
         let mut b = ChartBuilder::on(panel);
         b.margin(12);
         if text {
@@ -104,7 +119,13 @@ fn slices(
             )))
             .map_err(err)?;
     }
-    colour_bar(&legend, st, log, text)?;
+    colour_bar(
+        &legend,
+        st,
+        if log { "1" } else { "0" },
+        if log { "log" } else { "linear" },
+        text,
+    )?;
     root.present().map_err(err)?;
     Ok(())
 }
@@ -115,10 +136,12 @@ fn stats_max(map: &CapabilityMap, value: &dyn Fn(u32, u32) -> f64) -> f64 {
         .fold(1.0, f64::max)
 }
 
+/// A colour bar from red (bottom, labelled `bottom`) to blue (`max`), with the scale's name.
 fn colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     max: f64,
-    log: bool,
+    bottom: &str,
+    scale: &str,
     text: bool,
 ) -> Result<()>
 where
@@ -149,22 +172,10 @@ where
         };
         area.draw(&Text::new(label(max), (x0, y0 - 18), style.clone()))
             .map_err(|e| anyhow!("plot: {e:?}"))?;
-        area.draw(&Text::new(
-            if log {
-                "1".to_string()
-            } else {
-                "0".to_string()
-            },
-            (x0, y1 + 4),
-            style.clone(),
-        ))
-        .map_err(|e| anyhow!("plot: {e:?}"))?;
-        area.draw(&Text::new(
-            if log { "log" } else { "linear" },
-            (x0, y1 + 22),
-            style,
-        ))
-        .map_err(|e| anyhow!("plot: {e:?}"))?;
+        area.draw(&Text::new(bottom, (x0, y1 + 4), style.clone()))
+            .map_err(|e| anyhow!("plot: {e:?}"))?;
+        area.draw(&Text::new(scale, (x0, y1 + 22), style))
+            .map_err(|e| anyhow!("plot: {e:?}"))?;
     }
     Ok(())
 }
@@ -179,12 +190,16 @@ fn directions(map: &CapabilityMap, title: &str, path: &Path) -> Result<()> {
     let root = BitMapBackend::new(path, (1500, 620)).into_drawing_area();
     let body = titled(&root, title, text)?;
     let (left, right) = body.split_horizontally(1000);
+    let (left, bar) = left.split_horizontally(920);
+    // Linear between the least and the most reached direction: every direction of a redundant
+    // arm has millions of configurations, so a log scale from 1 would paint them all alike.
     let max = conf.iter().copied().max().unwrap_or(1).max(1) as f64;
+    let min = conf.iter().copied().filter(|&c| c > 0).min().unwrap_or(0) as f64;
     let mut b = ChartBuilder::on(&left);
     b.margin(15);
     if text {
         b.caption(
-            "approach direction (E x axis), summed over voxels and rolls",
+            "configurations per approach direction (E x axis), summed over voxels and rolls",
             ("sans-serif", 17),
         )
         .x_label_area_size(36)
@@ -207,10 +222,10 @@ fn directions(map: &CapabilityMap, title: &str, path: &Path) -> Result<()> {
         .draw_series(dirs.iter().zip(&conf).map(|(d, &c)| {
             let az = d.y.atan2(d.x).to_degrees();
             let el = d.z.clamp(-1.0, 1.0).asin().to_degrees();
-            let t = if c == 0 {
-                0.0
+            let t = if max > min {
+                (c as f64 - min) / (max - min)
             } else {
-                (c as f64).ln() / max.ln().max(1e-9)
+                1.0
             };
             let style = if c == 0 {
                 BLACK.stroke_width(1)
@@ -220,6 +235,7 @@ fn directions(map: &CapabilityMap, title: &str, path: &Path) -> Result<()> {
             Circle::new((az, el), 14, style)
         }))
         .map_err(err)?;
+    colour_bar(&bar, max, &format!("{min:.1e}"), "linear", text)?;
     let rmax = roll_conf.iter().copied().max().unwrap_or(1).max(1) as f64;
     let mut b = ChartBuilder::on(&right);
     b.margin(15);

@@ -1,0 +1,213 @@
+//! The `capmap build|info|query|plot` JSON contracts on a tiny map, and bad input (exit 2, one line).
+//! Every command runs with `TROCAR_CACHE_DIR` in a temporary directory: the user's cache is not touched.
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn trocar(cache: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_trocar"))
+        .args(args)
+        .env("TROCAR_CACHE_DIR", cache)
+        .output()
+        .unwrap()
+}
+
+fn json(cache: &Path, args: &[&str]) -> Value {
+    let out = trocar(cache, args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Exit code 2 with a single-line message containing `needle`.
+fn refused(cache: &Path, args: &[&str], needle: &str) {
+    let out = trocar(cache, args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+}
+
+const GRID: [&str; 6] = ["--voxel", "0.1", "--directions", "12", "--rolls", "4"];
+
+/// The end-effector pose of H1's `side` arm at `q`, as the CLI's pose text.
+fn fk_pose(cache: &Path, side: &str, q: &str) -> String {
+    let v = json(
+        cache,
+        &[
+            "fk", "--robot", "h1", "--arm", side, "--joints", q, "--json",
+        ],
+    );
+    let p = v["position"].as_array().unwrap();
+    let o = v["quaternion"].as_array().unwrap();
+    p.iter()
+        .chain(o)
+        .map(|x| x.as_f64().unwrap().to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+#[test]
+fn build_info_query_plot_contracts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let map = tmp.path().join("h1-left.capmap");
+    let map_s = map.to_str().unwrap();
+    let mut args = vec![
+        "capmap",
+        "build",
+        "--robot",
+        "h1",
+        "--samples",
+        "200000",
+        "--out",
+        map_s,
+        "--json",
+    ];
+    args.extend(GRID);
+    let b = json(&cache, &args);
+    assert_eq!(b["file"], map_s);
+    assert!(b["file_bytes"].as_u64().unwrap() > 64);
+    let bins = b["report"]["reachable_bins"].as_u64().unwrap();
+    assert!(bins > 0);
+    assert!(b["report"]["samples"].as_u64().unwrap() >= 200_000);
+    assert_eq!(b["report"]["outside_box"], 0);
+    assert!(!b["report"]["convergence"].as_array().unwrap().is_empty());
+    assert_eq!(b["stats"]["reachable_bins"].as_u64(), Some(bins));
+
+    let i = json(&cache, &["capmap", "info", map_s, "--json"]);
+    assert_eq!(i["header"]["robot"], "h1");
+    assert_eq!(i["header"]["arm"], "left");
+    assert_eq!(i["header"]["grid"]["directions"], 12);
+    assert_eq!(i["header"]["reachable_bins"].as_u64(), Some(bins));
+    assert_eq!(i["stats"]["reachable_bins"].as_u64(), Some(bins));
+    assert!(i["format_version"].as_u64().unwrap() >= 1);
+    assert_eq!(i["file_bytes"], b["file_bytes"]);
+
+    // The nominal pose is reachable; the right arm is answered through the mirrored left map.
+    for (side, q) in [("left", "0.0,0.2,0.0,1.2"), ("right", "0.0,-0.2,0.0,1.2")] {
+        let pose = fk_pose(&cache, side, q);
+        let q = json(
+            &cache,
+            &[
+                "capmap", "query", "--robot", "h1", "--arm", side, "--map", map_s, "--pose", &pose,
+                "--json",
+            ],
+        );
+        assert_eq!(q["reachable"], true, "{side}: {q}");
+        assert!(q["count"].as_u64().unwrap() >= 1);
+        assert!(q["bin"]["voxel"].as_array().unwrap().len() == 3);
+        let mirrored = if side == "left" {
+            Value::Null
+        } else {
+            "left".into()
+        };
+        assert_eq!(q["mirrored_from"], mirrored);
+    }
+    let far = json(
+        &cache,
+        &[
+            "capmap",
+            "query",
+            "--robot",
+            "h1",
+            "--map",
+            map_s,
+            "--pose",
+            "5,0,0,0,0,0,1",
+            "--json",
+        ],
+    );
+    assert_eq!(far["reachable"], false);
+    assert_eq!(far["count"], 0);
+    assert_eq!(far["bin"], Value::Null);
+
+    let out = tmp.path().join("plots");
+    let p = trocar(
+        &cache,
+        &[
+            "capmap",
+            "plot",
+            "--robot",
+            "h1",
+            "--map",
+            map_s,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+    let files: Vec<&str> = std::str::from_utf8(&p.stdout).unwrap().lines().collect();
+    assert!(files.len() >= 2, "{files:?}");
+    for f in files {
+        let bytes = std::fs::read(f).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
+    }
+    // Nothing was cached: every command used the given file.
+    assert!(!cache.join("capmaps").exists());
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let c = cache.as_path();
+    let missing = tmp.path().join("missing.capmap");
+    refused(
+        c,
+        &["capmap", "info", missing.to_str().unwrap(), "--json"],
+        "missing.capmap",
+    );
+    let junk = tmp.path().join("junk.capmap");
+    std::fs::write(&junk, b"not a map at all, just some text").unwrap();
+    let junk = junk.to_str().unwrap();
+    let q = ["capmap", "query", "--robot", "h1"];
+    let cases: [(Vec<&str>, &str); 6] = [
+        (vec!["capmap", "info", junk], "not a trocar capability map"),
+        (
+            [&q[..], &["--map", junk, "--pose", "0.3,0.2,0,0,0,0,1"]].concat(),
+            "not a trocar capability map",
+        ),
+        ([&q[..], &["--pose", "1,2,3"]].concat(), "--pose"),
+        (
+            [&q[..], &["--arm", "middle", "--pose", "0,0,0,0,0,0,1"]].concat(),
+            "middle",
+        ),
+        (
+            vec![
+                "capmap",
+                "build",
+                "--robot",
+                "no_such_robot",
+                "--samples",
+                "10",
+            ],
+            "no_such_robot",
+        ),
+        (
+            vec![
+                "capmap",
+                "build",
+                "--robot",
+                "h1",
+                "--samples",
+                "10",
+                "--voxel",
+                "0",
+            ],
+            "voxel",
+        ),
+    ];
+    for (args, needle) in &cases {
+        refused(c, args, needle);
+    }
+    assert!(!cache.join("capmaps").exists());
+}
