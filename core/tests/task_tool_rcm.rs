@@ -150,7 +150,7 @@ fn ten_thousand_sampled_targets_per_tool_are_inverted_exactly() {
                 max_rcm = max_rcm.max(off);
             }
             match &tool.kind {
-                // Sampled endoscope targets have their axis through the RCM: exactly one tool base.
+                // A held scope's sampled targets have their axis through the RCM: exactly one tool base.
                 ToolKind::Endoscope {
                     roll_free: false, ..
                 } => assert_eq!(cands.len(), 1),
@@ -436,6 +436,10 @@ fn roll_free_endoscope_candidates_are_the_rolls_about_the_shaft() {
     }
     rolls.dedup();
     assert_eq!(rolls.len(), 12);
+    // No roll samples: the target's own roll only (as for a held scope).
+    let own = rcm_candidates(&scope, &tip, &rcm, &RcmOptions { roll_samples: 0 });
+    assert_eq!(own.len(), 1);
+    assert!(pose_error(&(own[0].world_from_t0 * t0_tip), &tip).0 < 1e-12);
     let mut held = scope.clone();
     held.kind = ToolKind::Endoscope {
         view_angle: 0.0,

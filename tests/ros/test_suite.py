@@ -431,7 +431,10 @@ def test_port_targets_topic_gives_tool_base_targets_with_reasons(ros_node, suite
         r = next(g for g in got if g.port == 2)
         assert r.header.frame_id == "world" and r.tool_base_poses.header.frame_id == "world"
         assert list(r.target_valid) == [True] * 20 + [False] * 4
-        assert len(r.tool_base_poses.poses) == 20 and list(r.target_index) == list(range(20))
+        # A roll-free 0° scope gives one tool base per roll sample (the suite's roll_samples: 12).
+        per = 12 if tool_yaml("endoscope").get("roll_free") else 1
+        assert len(r.tool_base_poses.poses) == 20 * per
+        assert list(r.target_index) == [k for k in range(20) for _ in range(per)]
         assert all(x == "" for x in r.target_reason[:20])
         reasons = list(r.target_reason[20:])
         assert "non-finite" in reasons[0]

@@ -32,7 +32,8 @@
 //! let opts = SampleOptions { n: 50, seed: 7, rcm: RcmOptions::default() };
 //! let set = sample_targets(&port.cone, tool, &opts).unwrap();
 //! assert_eq!(set.targets.len(), 50);
-//! assert_eq!(set.stats.min, 1); // a passive tool: exactly one tool-base pose per target
+//! // The 0° scope rolls freely about its shaft: one tool-base pose per roll sample.
+//! assert_eq!((set.stats.min, set.stats.max), (12, 12));
 //! assert!(set.stats.max_fk_position_error <= 1e-9);
 //! ```
 

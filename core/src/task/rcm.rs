@@ -126,11 +126,12 @@ pub fn rcm_candidates(
             .into_iter()
             .collect(),
         // A 0° scope's tip x axis is its shaft: rolling the tip about it gives the other tool-base rolls.
+        // φ = 0 is the target's own roll, so 0 roll samples still give that one.
         ToolKind::Endoscope {
             roll_free: true, ..
-        } => (0..opts.roll_samples)
+        } => (0..opts.roll_samples.max(1))
             .filter_map(|k| {
-                let phi = TAU * k as f64 / opts.roll_samples as f64;
+                let phi = TAU * k as f64 / opts.roll_samples.max(1) as f64;
                 let mut c = passive_candidate(tool, world_from_tip, world_p_rcm)?;
                 c.roll = Some(phi);
                 c.world_from_t0 =

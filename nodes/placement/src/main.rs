@@ -20,7 +20,8 @@
 //!
 //! Every successful plan is latched on `~/placements/<humanoid>` (`trocar_msgs/HumanoidPlacement`) and
 //! broadcast on `/tf_static`: `world` → `<humanoid>/pelvis` (the base) → `<humanoid>/<arm>_tool_base`
-//! (the tool base at the arm's nominal configuration with the planned mount). Every run is recorded as
+//! (the tool base with the planned mount, the arm at an IK solution for its port's central targets, or
+//! at its nominal configuration when it holds no port). Every run is recorded as
 //! a rosbag2 bag (MCAP) under `bag_dir`: the goal, the targets used (`PortTargets` per port), the
 //! feedback, the result, the placements and the transforms.
 
@@ -38,6 +39,7 @@ use trocar::capmap::cache::{cache_dir, load_or_build};
 use trocar::capmap::{BuildEvent, BuildOptions, GridParams};
 use trocar::kinematics::{fk, ArmScratch};
 use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+use trocar::placement::exact::representative_configuration;
 use trocar::placement::method::{check_robots, plan, Method, PlanOptions, Problem, Status};
 use trocar::placement::targets::{
     ConeTargets, Target, TargetGenerator, TaskTargets, OPTIMIZATION_SALT,
@@ -618,7 +620,21 @@ impl Worker {
             };
             for side in Side::BOTH {
                 let arm = model.robot.arm(side);
-                let base_from_ee: Isometry3<f64> = fk(arm, &mut ArmScratch::new(arm), &arm.nominal);
+                // The arm at an IK solution for its port's central targets (the configuration the
+                // exact method checks for clearance); the nominal pose when it holds no port or no
+                // solution is found.
+                let mount = &hp.mounts[side.index()];
+                let q = match opt.arm_port(hp.humanoid, side) {
+                    Some(port) => representative_configuration(
+                        model.arm(side),
+                        port,
+                        &world_from_base,
+                        &mount.t0_from_ee(),
+                        placement.table_height - opt.h0,
+                    ),
+                    None => arm.nominal.clone(),
+                };
+                let base_from_ee: Isometry3<f64> = fk(arm, &mut ArmScratch::new(arm), &q);
                 tf.transforms.push(TransformStamped {
                     header: Header::new(stamp, base_frame.clone()),
                     child_frame_id: format!("{name}/{side}_tool_base"),
