@@ -918,6 +918,11 @@ def test_namespace_node_name_remap_and_parameter_override(ros_node, tmp_path):
         "--params-file", str(params),
         "-r", "__ns:=/or2", "-r", "__node:=maps", "-r", "~/metadata:=/or2/map_list",
         "-p", "robots:=[h1]", "-p", "markers.enabled:=false",
+        # The params files' `capmap_server:` sections do not apply to a node renamed `maps` (ROS 2
+        # matches sections by node name), so the small grid and the cache go on the command line.
+        # Regression: without them this node built a full-resolution map and the test timed out.
+        "-p", "grid.voxel:=0.1", "-p", "grid.directions:=12", "-p", "grid.rolls:=4",
+        "-p", "build.samples:=200000", "-p", f"cache_dir:={tmp_path / 'cache'}",
     ]
     log = open(tmp_path / "maps.log", "w")
     proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=dict(os.environ))
