@@ -1,6 +1,8 @@
 //! The `capmap build|info|query|plot` JSON contracts on a tiny map, and bad input (exit 2, one line).
 //! Every command runs with `TROCAR_CACHE_DIR` in a temporary directory: the user's cache is not touched.
 
+mod common;
+
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -14,26 +16,12 @@ fn trocar(cache: &Path, args: &[&str]) -> Output {
 }
 
 fn json(cache: &Path, args: &[&str]) -> Value {
-    let out = trocar(cache, args);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    common::parsed(&trocar(cache, args), args)
 }
 
 /// Exit code 2 with a single-line message containing `needle`.
 fn refused(cache: &Path, args: &[&str], needle: &str) {
-    let out = trocar(cache, args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {err}"
-    );
-    assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+    common::refused_in_one_line(&trocar(cache, args), args, needle)
 }
 
 const GRID: [&str; 6] = ["--voxel", "0.1", "--directions", "12", "--rolls", "4"];

@@ -1,5 +1,7 @@
 //! The `robot info`, `fk` and `ik` JSON contracts and their bad-input behaviour (exit 2, one line).
 
+mod common;
+
 use serde_json::Value;
 use std::process::{Command, Output};
 
@@ -11,26 +13,12 @@ fn trocar(args: &[&str]) -> Output {
 }
 
 fn json(args: &[&str]) -> Value {
-    let out = trocar(args);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    common::parsed(&trocar(args), args)
 }
 
 /// Exit code 2 with a single-line message containing `needle`.
 fn refused(args: &[&str], needle: &str) {
-    let out = trocar(args);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {err}"
-    );
-    assert!(err.contains(needle), "{args:?}: '{err}' lacks '{needle}'");
+    common::refused_in_one_line(&trocar(args), args, needle)
 }
 
 #[test]

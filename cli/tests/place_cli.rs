@@ -4,6 +4,8 @@
 //! Quick maps are built once into a cache under the test target directory (`TROCAR_CACHE_DIR`).
 
 use nalgebra::Isometry3;
+mod common;
+
 use serde_json::Value;
 use std::path::PathBuf;
 use std::process::{Command, Output};
@@ -61,13 +63,7 @@ fn warm() {
 
 fn json(args: &[&str]) -> Value {
     warm();
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    common::parsed(&run(args), args)
 }
 
 /// Exit code 2 with a single-line message containing `needle`.
