@@ -385,31 +385,22 @@ fn votes(s: &Setup, h0: f64, o: &PlanOptions) -> [Option<ScoreMatrix>; 2] {
             let tt = Instant::now();
             let runs = arm.runs(pool);
             trace(&format!("run table pool {pool}: {} runs", runs.len()), &tt);
-            let h = vote_with(
-                &VoteInput {
-                    arm,
-                    world_from_t0: &poses,
-                    weights: &w,
-                    h0,
-                    mounts: &s.mounts,
-                    grid: &s.grid,
-                },
-                &runs,
-            );
+            let input = VoteInput {
+                arm,
+                world_from_t0: &poses,
+                weights: &w,
+                h0,
+                mounts: &s.mounts,
+                grid: &s.grid,
+            };
+            let h = vote_with(&input, &runs);
             trace(
                 &format!(
                     "votes port {} ({side}): {} runs visited, {} poses × {} mounts × {} yaws, {} bins",
                     port.port,
                     if std::env::var_os("TROCAR_TRACE").is_some() {
                         super::vote::run_work(
-                            &VoteInput {
-                                arm,
-                                world_from_t0: &poses,
-                                weights: &w,
-                                h0,
-                                mounts: &s.mounts,
-                                grid: &s.grid,
-                            },
+                            &input,
                             &runs,
                         )
                     } else {
@@ -714,9 +705,19 @@ fn plan_votes(
 }
 
 fn objective<'a>(s: &'a Setup<'a>, h0: f64, balance: f64) -> HumanoidObjective<'a> {
+    objective_on(s, s.ports, h0, balance)
+}
+
+/// [`objective`] on other targets of the humanoid's ports (the coarse scan's subsample).
+fn objective_on<'a>(
+    s: &'a Setup<'a>,
+    ports: [Option<&PortTargets>; 2],
+    h0: f64,
+    balance: f64,
+) -> HumanoidObjective<'a> {
     HumanoidObjective {
         arms: Side::BOTH.map(|side| {
-            s.ports[side.index()]
+            ports[side.index()]
                 .map(|port| ArmObjective::new(s.model.arm(side), port, &s.mounts, h0))
         }),
         allowed: if s.mounts.len() >= 64 {
@@ -774,20 +775,10 @@ fn plan_exact(
             })
         })
         .collect();
-    let coarse_setups: Vec<Setup> = setups
+    let coarse_objs: Vec<HumanoidObjective> = setups
         .iter()
         .zip(&coarse_ports)
-        .map(|(s, cp)| Setup {
-            model: s.model,
-            ports: [cp[0].as_ref(), cp[1].as_ref()],
-            region: s.region,
-            grid: s.grid.clone(),
-            mounts: s.mounts.clone(),
-        })
-        .collect();
-    let coarse_objs: Vec<HumanoidObjective> = coarse_setups
-        .iter()
-        .map(|s| objective(s, h0, eo.balance))
+        .map(|(s, cp)| objective_on(s, [cp[0].as_ref(), cp[1].as_ref()], h0, eo.balance))
         .collect();
     let step = opts.grid.step;
     let yaw_step = opts.grid.yaw_step_deg.to_radians();

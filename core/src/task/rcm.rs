@@ -76,15 +76,18 @@ pub fn candidate_tip(
                 roll_free: true, ..
             },
             Some(phi),
-        ) => {
-            world_from_tip
-                * Isometry3::from_parts(
-                    Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi),
-                )
-        }
+        ) => rolled(world_from_tip, phi),
         _ => *world_from_tip,
     }
+}
+
+/// A tip pose turned by φ about its own x (viewing) axis.
+fn rolled(world_from_tip: &Isometry3<f64>, phi: f64) -> Isometry3<f64> {
+    world_from_tip
+        * Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), phi),
+        )
 }
 
 /// g_rcm(ᵂT_t0, ᵂp_rcm) = (p_rcm − p_t0) × a, a = ᵂR_t0·e_x (reference eq. g_rcm).
@@ -132,10 +135,8 @@ pub fn rcm_candidates(
         } => (0..opts.roll_samples.max(1))
             .filter_map(|k| {
                 let phi = TAU * k as f64 / opts.roll_samples.max(1) as f64;
-                let mut c = passive_candidate(tool, world_from_tip, world_p_rcm)?;
+                let mut c = passive_candidate(tool, &rolled(world_from_tip, phi), world_p_rcm)?;
                 c.roll = Some(phi);
-                c.world_from_t0 =
-                    candidate_tip(tool, world_from_tip, &c) * tool.t0_from_tip(&[]).ok()?.inverse();
                 Some(c)
             })
             .collect(),
