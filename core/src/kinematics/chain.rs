@@ -1,5 +1,6 @@
 //! An arm as a serial chain of actuated joints, with fixed and locked joints folded in.
 
+use super::trig::LANES;
 use crate::robot::urdf::{JointKind, TreeJoint, UrdfTree};
 use crate::robot::{RobotConfig, RobotError, Side};
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -77,6 +78,10 @@ impl Axis {
 
 /// One actuated joint: the fixed transform from the previous moving frame to this joint's frame,
 /// then the joint motion about/along `axis` scaled by `sign`.
+///
+/// A revolute joint turns by θ = `sign`·q + `offset` about `axis`: an origin rotation about the
+/// joint's own coordinate axis (the shoulder-roll joints of all three Unitree arms) is folded into
+/// `offset`, so FK composes one rotation instead of two.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Segment {
     pub origin: Frame,
@@ -84,7 +89,66 @@ pub(crate) struct Segment {
     pub rot_identity: bool,
     pub axis: Axis,
     pub sign: f64,
+    /// Folded origin rotation about `axis` (rad) and its (sin, cos).
+    pub offset: f64,
+    pub offset_sc: (f64, f64),
     pub prismatic: bool,
+}
+
+impl Segment {
+    fn new(mut origin: Frame, axis: Axis, sign: f64, prismatic: bool) -> Segment {
+        let mut offset = 0.0;
+        if !prismatic {
+            if let Some(a) = origin_angle_about(&origin.r, &axis) {
+                offset = a;
+                origin.r = Matrix3::identity();
+            }
+        }
+        Segment {
+            rot_identity: origin.r == Matrix3::identity(),
+            origin,
+            axis,
+            sign,
+            offset,
+            offset_sc: offset.sin_cos(),
+            prismatic,
+        }
+    }
+
+    /// (sin θ, cos θ) from (sin q, cos q), for samplers that precompute the joint value's trig.
+    #[inline(always)]
+    pub(crate) fn angle_sc(&self, s: f64, c: f64) -> (f64, f64) {
+        let s = s * self.sign;
+        if self.offset == 0.0 {
+            return (s, c);
+        }
+        let (sa, ca) = self.offset_sc;
+        (s * ca + c * sa, c * ca - s * sa)
+    }
+}
+
+/// The angle `a` with `r` = rotation by `a` about the coordinate axis `axis`, if `r` is one
+/// (within 1e-12 per entry); `None` for a general axis or a rotation about another axis.
+fn origin_angle_about(r: &Matrix3<f64>, axis: &Axis) -> Option<f64> {
+    let (i, j, k) = match axis {
+        Axis::X => (0, 1, 2),
+        Axis::Y => (1, 2, 0),
+        Axis::Z => (2, 0, 1),
+        Axis::General(_) => return None,
+    };
+    if *r == Matrix3::identity() {
+        return None;
+    }
+    // Rotation about e_i: columns j, k turn in the (j, k) plane.
+    let a = r[(k, j)].atan2(r[(j, j)]);
+    let (s, c) = a.sin_cos();
+    let mut expect = Matrix3::zeros();
+    expect[(i, i)] = 1.0;
+    expect[(j, j)] = c;
+    expect[(k, k)] = c;
+    expect[(k, j)] = s;
+    expect[(j, k)] = -s;
+    ((r - expect).amax() < 1e-12).then_some(a)
 }
 
 /// Immutable serial arm chain from the robot base frame to the end-effector frame.
@@ -103,6 +167,10 @@ pub struct ArmChain {
     /// Link index (in the URDF tree) of each actuated joint's child link.
     pub joint_child_links: Vec<usize>,
     pub(crate) segs: Vec<Segment>,
+    /// `sign` and `offset` of the first [`LANES`] segments, zero-padded: the turning angles of a
+    /// whole configuration in one vector operation (θ = sign·q + offset).
+    pub(crate) angle_sign: [f64; LANES],
+    pub(crate) angle_offset: [f64; LANES],
     /// Last actuated joint frame -> E.
     pub(crate) last_to_ee: Frame,
 }
@@ -154,19 +222,24 @@ impl ArmChain {
             if want.contains(&ji) {
                 let (axis, sign) = Axis::classify(&j.axis.into_inner());
                 let origin = Frame::from_iso(&(acc * j.parent_from_joint));
-                segs.push(Segment {
-                    rot_identity: origin.r == Matrix3::identity(),
+                segs.push(Segment::new(
                     origin,
                     axis,
                     sign,
-                    prismatic: j.kind == JointKind::Prismatic,
-                });
+                    j.kind == JointKind::Prismatic,
+                ));
                 acc = Isometry3::identity();
             } else {
                 acc = acc * j.parent_from_joint * j.motion(locked(j));
             }
         }
         let ee_offset = arm.ee_offset.iso();
+        let mut angle_sign = [0.0; LANES];
+        let mut angle_offset = [0.0; LANES];
+        for (i, seg) in segs.iter().take(LANES).enumerate() {
+            angle_sign[i] = seg.sign;
+            angle_offset[i] = seg.offset;
+        }
         Ok(ArmChain {
             side,
             base_frame: cfg.base_frame.clone(),
@@ -179,6 +252,8 @@ impl ArmChain {
             ee_offset,
             joint_child_links: want.iter().map(|&j| tree.joints[j].child).collect(),
             segs,
+            angle_sign,
+            angle_offset,
             last_to_ee: Frame::from_iso(&(acc * ee_offset)),
         })
     }

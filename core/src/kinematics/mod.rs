@@ -7,7 +7,7 @@ mod collision;
 mod fk;
 pub mod ik;
 mod jacobian;
-mod trig;
+pub mod trig;
 
 pub use chain::{ArmChain, Frame};
 pub use collision::{CollisionScratch, SelfCollision};

@@ -28,12 +28,57 @@ const C6: f64 = -1.135_964_755_778_819_482_65e-11;
 /// ```
 #[inline(always)]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if x.is_nan() || x.abs() >= 1e5 {
+    if !in_range(x) {
         return x.sin_cos();
     }
+    kernel(x)
+}
+
+/// `sin_cos` of up to [`LANES`] angles at once: one branch-free loop the compiler turns into
+/// SIMD (two lanes on baseline x86-64), then a libm fix-up only for lanes out of range.
+///
+/// ```
+/// let x = [0.3, -2.0, 7.5, 0.0, 1e6, -0.1, 3.0, 1.0];
+/// let (s, c) = trocar::kinematics::trig::sin_cos_lanes(&x);
+/// for i in 0..8 {
+///     assert!((s[i] - x[i].sin()).abs() < 1e-15 && (c[i] - x[i].cos()).abs() < 1e-15);
+/// }
+/// ```
+#[inline(always)]
+pub fn sin_cos_lanes(x: &[f64; LANES]) -> ([f64; LANES], [f64; LANES]) {
+    let mut s = [0.0; LANES];
+    let mut c = [0.0; LANES];
+    for i in 0..LANES {
+        (s[i], c[i]) = kernel(x[i]);
+    }
+    if !x.iter().all(|&v| in_range(v)) {
+        for i in 0..LANES {
+            if !in_range(x[i]) {
+                (s[i], c[i]) = x[i].sin_cos();
+            }
+        }
+    }
+    (s, c)
+}
+
+/// Angles per [`sin_cos_lanes`] call.
+pub const LANES: usize = 8;
+
+/// The range the reduction is exact for (false for NaN).
+#[inline(always)]
+fn in_range(x: f64) -> bool {
+    x.abs() < 1e5
+}
+
+/// The reduction and polynomials, with no branch and no float-to-int conversion (so that it
+/// vectorises); meaningless outside [`in_range`].
+#[inline(always)]
+fn kernel(x: f64) -> (f64, f64) {
     // Round to nearest with the 1.5·2⁵² trick: `f64::round` is a libm call on baseline x86-64.
+    // The low mantissa bits of `t` then hold the quadrant k as a two's-complement integer.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
+    let t = x * std::f64::consts::FRAC_2_PI + SHIFT;
+    let k = t - SHIFT;
     let y = (x - k * PIO2_HI) - k * PIO2_LO;
     let z = y * y;
     let s = y + y * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
@@ -43,9 +88,9 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     let c = w + (((1.0 - w) - hz) + r);
     // Quadrant fix-up without branches (random joint angles would mispredict them):
     // odd quadrants swap to (c, -s), quadrants 2 and 3 negate both.
-    let q = k as i64;
-    let odd = 0u64.wrapping_sub((q & 1) as u64);
-    let neg = ((q & 2) as u64) << 62;
+    let q = t.to_bits();
+    let odd = 0u64.wrapping_sub(q & 1);
+    let neg = (q & 2) << 62;
     let (sb, cb, msb) = (s.to_bits(), c.to_bits(), (-s).to_bits());
     let first = (sb & !odd) | (cb & odd);
     let second = (cb & !odd) | (msb & odd);
