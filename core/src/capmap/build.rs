@@ -29,7 +29,8 @@
 //! seed's configuration into the neighbour's box (`boxik`). Each iterate is a configuration: FK,
 //! self-collision and D like a uniform sample, recorded when it lands collision-free in an
 //! unreached bin, and seeding the next round. Rounds run until no new bin turns up (a flood fill
-//! of bin space through joint space); an unreached bin gets at most two attempts per stage.
+//! of bin space through joint space); an unreached bin gets at most 32 attempts per stage (few
+//! reachable bins need more than two, but a cap of two left 2–5 % of them to the next stage).
 //! Completion configurations are not uniform, so they mark their bin and voxel reached (count at
 //! least 1) without adding to the counts, which stay counts of uniform samples.
 //!
@@ -127,10 +128,10 @@ impl Default for Frontier {
     fn default() -> Self {
         Frontier {
             after: 1 << 22,
-            iterations: 3,
-            aim: 0.7,
+            iterations: 2,
+            aim: 0.95,
             direction_neighbours: 6,
-            round_seeds: 1 << 16,
+            round_seeds: 1 << 12,
         }
     }
 }
@@ -196,7 +197,7 @@ const CHUNK: u64 = 1 << 16;
 /// Damping of the completion phase's least-squares steps.
 const LAMBDA: f64 = 1e-3;
 /// Attempts of the completion phase per unreached bin and stage.
-const MAX_TRIES: u8 = 2;
+const MAX_TRIES: u8 = 32;
 /// Frontier seeds per work unit.
 const SEED_CHUNK: usize = 256;
 /// Sample ids of frontier samples (for the representative keys) have this bit set.
@@ -993,7 +994,12 @@ pub fn build(
                     frontier_samples += done.load(Ordering::Relaxed) - before;
                     for a in accs.iter_mut() {
                         for &b in &a.attempted {
-                            tries[b as usize].fetch_add(1, Ordering::Relaxed);
+                            // Saturating: a bin may be attempted by many seeds of one round.
+                            let _ = tries[b as usize].fetch_update(
+                                Ordering::Relaxed,
+                                Ordering::Relaxed,
+                                |t| t.checked_add(1),
+                            );
                         }
                         a.attempted.clear();
                     }

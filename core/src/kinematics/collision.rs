@@ -1,7 +1,9 @@
 //! Self-collision of one arm's configuration against the robot's own body (the other arm held at
 //! its nominal pose), skipping the allowed-touch pairs of `robot.yaml`.
 //!
-//! Broad phase: bounding spheres (cheap, rejects almost every pair); narrow phase: parry3d.
+//! Broad phase: bounding spheres (cheap, rejects most pairs), then bounding capsules (segment
+//! distance: tight for the arms' cylinders and elongated boxes, and exact for capsules and
+//! spheres); narrow phase: parry3d for the rest.
 
 use super::chain::Frame;
 use super::fk::ArmScratch;
@@ -18,6 +20,90 @@ struct Placed {
     from_shape: Frame,
     center: Vector3<f64>,
     radius: f64,
+    /// Bounding capsule: segment ends (same frame as `center`) and radius; `exact` when the
+    /// capsule is the shape itself (capsules, spheres).
+    ends: [Vector3<f64>; 2],
+    cap_radius: f64,
+    exact: bool,
+}
+
+/// Slack added to bounding-capsule radii against rounding (m).
+const CAPSULE_SLACK: f64 = 1e-9;
+
+/// The bounding capsule of `shape` in its own frame: segment ends, radius, and whether it is exact.
+fn shape_capsule(
+    shape: &SharedShape,
+    sphere: (Vector3<f64>, f64),
+) -> ([Vector3<f64>; 2], f64, bool) {
+    let v = |x: f64, y: f64, z: f64| Vector3::new(x, y, z);
+    if let Some(b) = shape.as_ball() {
+        return ([Vector3::zeros(); 2], b.radius, true);
+    }
+    if let Some(c) = shape.as_capsule() {
+        let (a, b) = (c.segment.a, c.segment.b);
+        return ([v(a.x, a.y, a.z), v(b.x, b.y, b.z)], c.radius, true);
+    }
+    if let Some(c) = shape.as_cylinder() {
+        // Every point of the cylinder is within its radius of the axis segment.
+        let h = c.half_height;
+        return ([v(0.0, -h, 0.0), v(0.0, h, 0.0)], c.radius, false);
+    }
+    if let Some(c) = shape.as_cuboid() {
+        // Along the longest half extent; radius = the cross-section's half diagonal.
+        let e = c.half_extents;
+        let e = [e.x, e.y, e.z];
+        let k = (0..3).max_by(|&i, &j| e[i].total_cmp(&e[j])).unwrap_or(0);
+        let mut end = Vector3::zeros();
+        end[k] = e[k];
+        let r = (0..3)
+            .filter(|&i| i != k)
+            .map(|i| e[i] * e[i])
+            .sum::<f64>()
+            .sqrt();
+        return ([-end, end], r, false);
+    }
+    // Other shapes (convex hulls of meshes): the bounding sphere.
+    ([sphere.0; 2], sphere.1, false)
+}
+
+/// Squared distance between segments [p1, q1] and [p2, q2] (Ericson, Real-Time Collision
+/// Detection, 5.1.9).
+fn segment_distance2(
+    p1: &Vector3<f64>,
+    q1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    q2: &Vector3<f64>,
+) -> f64 {
+    const EPS: f64 = 1e-24;
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
+    let (s, t) = if a <= EPS && e <= EPS {
+        (0.0, 0.0)
+    } else if a <= EPS {
+        (0.0, (f / e).clamp(0.0, 1.0))
+    } else {
+        let c = d1.dot(&r);
+        if e <= EPS {
+            ((-c / a).clamp(0.0, 1.0), 0.0)
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let s = if denom > EPS * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let t = (b * s + f) / e;
+            if t < 0.0 {
+                ((-c / a).clamp(0.0, 1.0), 0.0)
+            } else if t > 1.0 {
+                (((b - c) / a).clamp(0.0, 1.0), 1.0)
+            } else {
+                (s, t)
+            }
+        }
+    };
+    (p1 + d1 * s - (p2 + d2 * t)).norm_squared()
 }
 
 /// Precomputed collision model of one arm (immutable; share it).
@@ -45,6 +131,8 @@ pub struct SelfCollision {
 #[derive(Debug, Clone, Default)]
 pub struct CollisionScratch {
     centers: Vec<Vector3<f64>>,
+    /// Bounding-capsule ends of the moving shapes in the base frame.
+    ends: Vec<[Vector3<f64>; 2]>,
 }
 
 fn to_pose(f: &Frame) -> Pose {
@@ -91,12 +179,19 @@ impl SelfCollision {
         let place = |s: &CollisionShape, frame_from_link: &Isometry3<f64>| {
             let from_shape = frame_from_link * s.link_from_shape;
             let c: Point3<f64> = frame_from_link * s.bound_center;
+            let shape_from_sphere = s.link_from_shape.inverse() * s.bound_center;
+            let (ends, cap_radius, exact) =
+                shape_capsule(&s.shape, (shape_from_sphere.coords, s.bound_radius));
+            let from = Frame::from_iso(&from_shape);
             Placed {
                 link: s.link,
                 shape: s.shape.clone(),
-                from_shape: Frame::from_iso(&from_shape),
+                from_shape: from,
                 center: c.coords,
                 radius: s.bound_radius,
+                ends: ends.map(|e| from.p + from.r * e),
+                cap_radius: cap_radius + CAPSULE_SLACK,
+                exact,
             }
         };
         for s in &robot.shapes {
@@ -162,6 +257,25 @@ impl SelfCollision {
         (self.pairs_ms.len(), self.pairs_mm.len())
     }
 
+    /// Capsule test, then (unless both capsules are exact) parry; `ea`, `eb` are the capsule
+    /// ends in the base frame.
+    #[inline]
+    fn pair(
+        &self,
+        fa: &Frame,
+        a: &Placed,
+        ea: &[Vector3<f64>; 2],
+        fb: &Frame,
+        b: &Placed,
+        eb: &[Vector3<f64>; 2],
+    ) -> bool {
+        let r = a.cap_radius + b.cap_radius;
+        if segment_distance2(&ea[0], &ea[1], &eb[0], &eb[1]) > r * r {
+            return false;
+        }
+        (a.exact && b.exact) || self.narrow(fa, a, fb, b)
+    }
+
     fn narrow(&self, fa: &Frame, a: &Placed, fb: &Frame, b: &Placed) -> bool {
         let pa = to_pose(&fa.mul(&a.from_shape));
         let pb = to_pose(&fb.mul(&b.from_shape));
@@ -184,16 +298,19 @@ impl SelfCollision {
     pub fn check_level(&self, fk: &ArmScratch, cs: &mut CollisionScratch, level: usize) -> bool {
         if cs.centers.len() != self.moving.len() {
             cs.centers.resize(self.moving.len(), Vector3::zeros());
+            cs.ends.resize(self.moving.len(), [Vector3::zeros(); 2]);
         }
         let f = &fk.frames[level];
         for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
-            cs.centers[m as usize] = f.p + f.r * self.moving[m as usize].center;
+            let mv = &self.moving[m as usize];
+            cs.centers[m as usize] = f.p + f.r * mv.center;
+            cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
         }
         for &(a, b) in &self.by_level_ms[self.ms_start[level]..self.ms_start[level + 1]] {
             let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
             let r = m.radius + s.radius;
             if (cs.centers[a as usize] - s.center).norm_squared() <= r * r
-                && self.narrow(f, m, &Frame::IDENTITY, s)
+                && self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
             {
                 return true;
             }
@@ -202,11 +319,13 @@ impl SelfCollision {
             let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
             let r = ma.radius + mb.radius;
             if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() <= r * r
-                && self.narrow(
+                && self.pair(
                     &fk.frames[self.seg[a as usize]],
                     ma,
+                    &cs.ends[a as usize],
                     &fk.frames[self.seg[b as usize]],
                     mb,
+                    &cs.ends[b as usize],
                 )
             {
                 return true;
@@ -222,17 +341,36 @@ impl SelfCollision {
         cs: &mut CollisionScratch,
     ) -> Option<(usize, usize)> {
         cs.centers.clear();
+        cs.ends.clear();
         for (m, &k) in self.moving.iter().zip(&self.seg) {
             let f = &fk.frames[k];
             cs.centers.push(f.p + f.r * m.center);
+            cs.ends.push(m.ends.map(|e| f.p + f.r * e));
         }
+        self.first_pair(fk, cs, true)
+    }
+
+    /// The pair loop of [`Self::first_collision`] over current `cs` centres and ends; without
+    /// `capsules`, the sphere test then parry alone (the reference the capsule test must match).
+    fn first_pair(
+        &self,
+        fk: &ArmScratch,
+        cs: &CollisionScratch,
+        capsules: bool,
+    ) -> Option<(usize, usize)> {
         for &(a, b) in &self.pairs_ms {
             let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
             let r = m.radius + s.radius;
             if (cs.centers[a as usize] - s.center).norm_squared() > r * r {
                 continue;
             }
-            if self.narrow(&fk.frames[self.seg[a as usize]], m, &Frame::IDENTITY, s) {
+            let f = &fk.frames[self.seg[a as usize]];
+            let hit = if capsules {
+                self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
+            } else {
+                self.narrow(f, m, &Frame::IDENTITY, s)
+            };
+            if hit {
                 return Some((m.link, s.link));
             }
         }
@@ -242,15 +380,91 @@ impl SelfCollision {
             if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() > r * r {
                 continue;
             }
-            if self.narrow(
+            let (fa, fb) = (
                 &fk.frames[self.seg[a as usize]],
-                ma,
                 &fk.frames[self.seg[b as usize]],
-                mb,
-            ) {
+            );
+            let hit = if capsules {
+                self.pair(fa, ma, &cs.ends[a as usize], fb, mb, &cs.ends[b as usize])
+            } else {
+                self.narrow(fa, ma, fb, mb)
+            };
+            if hit {
                 return Some((ma.link, mb.link));
             }
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::fk_all;
+    use crate::robot::resolve_robot;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn segment_distance_matches_brute_force() {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        let mut v = || {
+            Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        for i in 0..2000 {
+            let (p1, mut q1, p2, q2) = (v(), v(), v(), v());
+            if i % 10 == 0 {
+                q1 = p1; // degenerate segment
+            }
+            let exact = segment_distance2(&p1, &q1, &p2, &q2);
+            let mut best = f64::INFINITY;
+            let n = 200;
+            for a in 0..=n {
+                let x = p1 + (q1 - p1) * (a as f64 / n as f64);
+                for b in 0..=n {
+                    let y = p2 + (q2 - p2) * (b as f64 / n as f64);
+                    best = best.min((x - y).norm_squared());
+                }
+            }
+            assert!(exact <= best + 1e-12, "{i}: {exact} > brute {best}");
+            assert!(
+                best.sqrt() - exact.sqrt() < 0.02,
+                "{i}: {exact} vs brute {best}"
+            );
+        }
+    }
+
+    /// The capsule test only skips pairs parry would find apart: the same verdict and the same
+    /// first pair as the sphere test + parry alone, on random configurations of every arm.
+    #[test]
+    fn capsule_broad_phase_agrees_with_parry() {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(6);
+        for name in ["g1", "h1", "h1_2"] {
+            let robot = Robot::load(&resolve_robot(name).unwrap()).unwrap();
+            for side in [Side::Left, Side::Right] {
+                let arm = robot.arm(side);
+                let coll = SelfCollision::new(&robot, side);
+                let mut s = ArmScratch::new(arm);
+                let mut cs = CollisionScratch::default();
+                let mut hits = 0;
+                for _ in 0..5000 {
+                    let q: Vec<f64> = (0..arm.dof())
+                        .map(|j| rng.random_range(arm.lower[j]..=arm.upper[j]))
+                        .collect();
+                    fk_all(arm, &mut s, &q);
+                    let fast = coll.first_collision(&s, &mut cs);
+                    let reference = coll.first_pair(&s, &cs, false);
+                    assert_eq!(fast, reference, "{name} {side} q={q:?}");
+                    hits += fast.is_some() as usize;
+                }
+                assert!(
+                    hits > 100,
+                    "{name} {side}: only {hits} collisions: a weak test"
+                );
+            }
+        }
     }
 }
