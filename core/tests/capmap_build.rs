@@ -29,9 +29,10 @@ fn map(robot: &Robot, side: Side, o: &BuildOptions) -> CapabilityMap {
 
 #[test]
 fn recall_precision_and_reach() {
-    // Precision target 0.95; H1 (4 DoF) is at 0.93 (bins its 4-D pose set only clips are hard to
-    // enter from the stored seeds): guarded at 0.9 until that is met.
-    for (name, min_precision) in [("g1", 0.95), ("h1", 0.9), ("h1_2", 0.95)] {
+    // Precision target 0.95 for all three. Regression: with 48 random IK starts H1 (4 DoF) was at
+    // 0.927 — bins its 4-D pose set only clips are hard to enter — and rose with more starts
+    // (256: 0.950, 1024: 0.973), so the misses were the IK's search, not the map.
+    for name in ["g1", "h1", "h1_2"] {
         let Some(robot) = project_robot(name) else {
             continue;
         };
@@ -50,7 +51,7 @@ fn recall_precision_and_reach() {
             "{name}: mirrored recall {mirrored:?}"
         );
         assert!(
-            precision.fraction >= min_precision,
+            precision.fraction >= 0.95,
             "{name}: precision {precision:?}"
         );
         assert_eq!(beyond.reachable, 0, "{name}: {beyond:?}");

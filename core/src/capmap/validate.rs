@@ -121,9 +121,10 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
 /// Damped least squares on the distance to the bin's box (position per axis beyond the half
 /// voxel, approach direction beyond the direction cell's inscribed radius, roll beyond the half
 /// roll bin; see `boxik`), seeded by the bin's representative configuration, then the voxel's
-/// other representatives, then those of the 26 surrounding voxels, then random configurations;
-/// success when an iterate is
-/// collision-free and D puts it in the bin.
+/// other representatives, then those of the 26 surrounding voxels, then 1024 random
+/// configurations (a 4-DoF arm clips many bins in slivers that few starts lead into: 48 starts
+/// solved 0.927 of H1's, 1024 solve 0.973); success when an iterate is collision-free and D puts
+/// it in the bin.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
     let side = map.arm();
     let arm = robot.arm(side);
@@ -161,7 +162,7 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
             });
             seeds.extend(near.and_then(|nb| map.representative(nb)));
         }
-        for _ in 0..48 {
+        for _ in 0..1024 {
             seeds.push(
                 (0..arm.dof())
                     .map(|j| rng.random_range(arm.lower[j]..=arm.upper[j]))
