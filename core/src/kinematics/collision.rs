@@ -257,6 +257,56 @@ impl SelfCollision {
         (self.pairs_ms.len(), self.pairs_mm.len())
     }
 
+    /// Whether (moving `a`, static `b`) collide, from current `cs` centres and ends: sphere test,
+    /// then the capsule test and parry ([`Self::pair`]), or parry alone without `capsules`.
+    #[inline]
+    fn ms_hit(
+        &self,
+        fk: &ArmScratch,
+        cs: &CollisionScratch,
+        a: u32,
+        b: u32,
+        capsules: bool,
+    ) -> bool {
+        let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
+        let r = m.radius + s.radius;
+        if (cs.centers[a as usize] - s.center).norm_squared() > r * r {
+            return false;
+        }
+        let f = &fk.frames[self.seg[a as usize]];
+        if capsules {
+            self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
+        } else {
+            self.narrow(f, m, &Frame::IDENTITY, s)
+        }
+    }
+
+    /// [`Self::ms_hit`] for moving shapes `a` and `b`.
+    #[inline]
+    fn mm_hit(
+        &self,
+        fk: &ArmScratch,
+        cs: &CollisionScratch,
+        a: u32,
+        b: u32,
+        capsules: bool,
+    ) -> bool {
+        let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
+        let r = ma.radius + mb.radius;
+        if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() > r * r {
+            return false;
+        }
+        let (fa, fb) = (
+            &fk.frames[self.seg[a as usize]],
+            &fk.frames[self.seg[b as usize]],
+        );
+        if capsules {
+            self.pair(fa, ma, &cs.ends[a as usize], fb, mb, &cs.ends[b as usize])
+        } else {
+            self.narrow(fa, ma, fb, mb)
+        }
+    }
+
     /// Capsule test, then (unless both capsules are exact) parry; `ea`, `eb` are the capsule
     /// ends in the base frame.
     #[inline]
@@ -307,27 +357,12 @@ impl SelfCollision {
             cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
         }
         for &(a, b) in &self.by_level_ms[self.ms_start[level]..self.ms_start[level + 1]] {
-            let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-            let r = m.radius + s.radius;
-            if (cs.centers[a as usize] - s.center).norm_squared() <= r * r
-                && self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
-            {
+            if self.ms_hit(fk, cs, a, b, true) {
                 return true;
             }
         }
         for &(a, b) in &self.by_level_mm[self.mm_start[level]..self.mm_start[level + 1]] {
-            let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
-            let r = ma.radius + mb.radius;
-            if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() <= r * r
-                && self.pair(
-                    &fk.frames[self.seg[a as usize]],
-                    ma,
-                    &cs.ends[a as usize],
-                    &fk.frames[self.seg[b as usize]],
-                    mb,
-                    &cs.ends[b as usize],
-                )
-            {
+            if self.mm_hit(fk, cs, a, b, true) {
                 return true;
             }
         }
@@ -359,37 +394,14 @@ impl SelfCollision {
         capsules: bool,
     ) -> Option<(usize, usize)> {
         for &(a, b) in &self.pairs_ms {
-            let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-            let r = m.radius + s.radius;
-            if (cs.centers[a as usize] - s.center).norm_squared() > r * r {
-                continue;
-            }
-            let f = &fk.frames[self.seg[a as usize]];
-            let hit = if capsules {
-                self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
-            } else {
-                self.narrow(f, m, &Frame::IDENTITY, s)
-            };
-            if hit {
+            if self.ms_hit(fk, cs, a, b, capsules) {
+                let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
                 return Some((m.link, s.link));
             }
         }
         for &(a, b) in &self.pairs_mm {
-            let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
-            let r = ma.radius + mb.radius;
-            if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() > r * r {
-                continue;
-            }
-            let (fa, fb) = (
-                &fk.frames[self.seg[a as usize]],
-                &fk.frames[self.seg[b as usize]],
-            );
-            let hit = if capsules {
-                self.pair(fa, ma, &cs.ends[a as usize], fb, mb, &cs.ends[b as usize])
-            } else {
-                self.narrow(fa, ma, fb, mb)
-            };
-            if hit {
+            if self.mm_hit(fk, cs, a, b, capsules) {
+                let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
                 return Some((ma.link, mb.link));
             }
         }
