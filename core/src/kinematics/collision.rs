@@ -27,6 +27,16 @@ struct Placed {
     exact: bool,
 }
 
+/// One shape of a pair as placed now: its frame, the shape, its sphere centre and capsule ends
+/// (base frame).
+#[derive(Clone, Copy)]
+struct PairSide<'a>(
+    &'a Frame,
+    &'a Placed,
+    &'a Vector3<f64>,
+    &'a [Vector3<f64>; 2],
+);
+
 /// Slack added to bounding-capsule radii against rounding (m).
 const CAPSULE_SLACK: f64 = 1e-9;
 
@@ -257,8 +267,7 @@ impl SelfCollision {
         (self.pairs_ms.len(), self.pairs_mm.len())
     }
 
-    /// Whether (moving `a`, static `b`) collide, from current `cs` centres and ends: sphere test,
-    /// then the capsule test and parry ([`Self::pair`]), or parry alone without `capsules`.
+    /// Whether (moving `a`, static `b`) collide, from current `cs` centres and ends.
     #[inline]
     fn ms_hit(
         &self,
@@ -268,20 +277,16 @@ impl SelfCollision {
         b: u32,
         capsules: bool,
     ) -> bool {
-        let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-        let r = m.radius + s.radius;
-        if (cs.centers[a as usize] - s.center).norm_squared() > r * r {
-            return false;
-        }
-        let f = &fk.frames[self.seg[a as usize]];
-        if capsules {
-            self.pair(f, m, &cs.ends[a as usize], &Frame::IDENTITY, s, &s.ends)
-        } else {
-            self.narrow(f, m, &Frame::IDENTITY, s)
-        }
+        let (a, s) = (a as usize, &self.statics[b as usize]);
+        let fa = &fk.frames[self.seg[a]];
+        self.hit(
+            PairSide(fa, &self.moving[a], &cs.centers[a], &cs.ends[a]),
+            PairSide(&Frame::IDENTITY, s, &s.center, &s.ends),
+            capsules,
+        )
     }
 
-    /// [`Self::ms_hit`] for moving shapes `a` and `b`.
+    /// Whether moving shapes `a` and `b` collide, from current `cs` centres and ends.
     #[inline]
     fn mm_hit(
         &self,
@@ -291,19 +296,27 @@ impl SelfCollision {
         b: u32,
         capsules: bool,
     ) -> bool {
-        let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
-        let r = ma.radius + mb.radius;
-        if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() > r * r {
+        let (a, b) = (a as usize, b as usize);
+        let (fa, fb) = (&fk.frames[self.seg[a]], &fk.frames[self.seg[b]]);
+        self.hit(
+            PairSide(fa, &self.moving[a], &cs.centers[a], &cs.ends[a]),
+            PairSide(fb, &self.moving[b], &cs.centers[b], &cs.ends[b]),
+            capsules,
+        )
+    }
+
+    /// Sphere test, then the capsule test and parry ([`Self::pair`]), or parry alone without
+    /// `capsules` (the reference the capsule test must match).
+    #[inline]
+    fn hit(&self, a: PairSide, b: PairSide, capsules: bool) -> bool {
+        let r = a.1.radius + b.1.radius;
+        if (a.2 - b.2).norm_squared() > r * r {
             return false;
         }
-        let (fa, fb) = (
-            &fk.frames[self.seg[a as usize]],
-            &fk.frames[self.seg[b as usize]],
-        );
         if capsules {
-            self.pair(fa, ma, &cs.ends[a as usize], fb, mb, &cs.ends[b as usize])
+            self.pair(a.0, a.1, a.3, b.0, b.1, b.3)
         } else {
-            self.narrow(fa, ma, fb, mb)
+            self.narrow(a.0, a.1, b.0, b.1)
         }
     }
 
