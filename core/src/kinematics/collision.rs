@@ -267,42 +267,28 @@ impl SelfCollision {
         (self.pairs_ms.len(), self.pairs_mm.len())
     }
 
-    /// Whether (moving `a`, static `b`) collide, from current `cs` centres and ends.
+    /// Moving shape `a` as placed by `fk` (centre and capsule ends current in `cs`).
     #[inline]
-    fn ms_hit(
-        &self,
-        fk: &ArmScratch,
-        cs: &CollisionScratch,
+    fn moving_side<'a>(
+        &'a self,
+        fk: &'a ArmScratch,
+        cs: &'a CollisionScratch,
         a: u32,
-        b: u32,
-        capsules: bool,
-    ) -> bool {
-        let (a, s) = (a as usize, &self.statics[b as usize]);
-        let fa = &fk.frames[self.seg[a]];
-        self.hit(
-            PairSide(fa, &self.moving[a], &cs.centers[a], &cs.ends[a]),
-            PairSide(&Frame::IDENTITY, s, &s.center, &s.ends),
-            capsules,
+    ) -> PairSide<'a> {
+        let a = a as usize;
+        PairSide(
+            &fk.frames[self.seg[a]],
+            &self.moving[a],
+            &cs.centers[a],
+            &cs.ends[a],
         )
     }
 
-    /// Whether moving shapes `a` and `b` collide, from current `cs` centres and ends.
+    /// Static shape `b` (base frame).
     #[inline]
-    fn mm_hit(
-        &self,
-        fk: &ArmScratch,
-        cs: &CollisionScratch,
-        a: u32,
-        b: u32,
-        capsules: bool,
-    ) -> bool {
-        let (a, b) = (a as usize, b as usize);
-        let (fa, fb) = (&fk.frames[self.seg[a]], &fk.frames[self.seg[b]]);
-        self.hit(
-            PairSide(fa, &self.moving[a], &cs.centers[a], &cs.ends[a]),
-            PairSide(fb, &self.moving[b], &cs.centers[b], &cs.ends[b]),
-            capsules,
-        )
+    fn static_side(&self, b: u32) -> PairSide<'_> {
+        let s = &self.statics[b as usize];
+        PairSide(&Frame::IDENTITY, s, &s.center, &s.ends)
     }
 
     /// Sphere test, then the capsule test and parry ([`Self::pair`]), or parry alone without
@@ -370,12 +356,16 @@ impl SelfCollision {
             cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
         }
         for &(a, b) in &self.by_level_ms[self.ms_start[level]..self.ms_start[level + 1]] {
-            if self.ms_hit(fk, cs, a, b, true) {
+            if self.hit(self.moving_side(fk, cs, a), self.static_side(b), true) {
                 return true;
             }
         }
         for &(a, b) in &self.by_level_mm[self.mm_start[level]..self.mm_start[level + 1]] {
-            if self.mm_hit(fk, cs, a, b, true) {
+            if self.hit(
+                self.moving_side(fk, cs, a),
+                self.moving_side(fk, cs, b),
+                true,
+            ) {
                 return true;
             }
         }
@@ -407,13 +397,17 @@ impl SelfCollision {
         capsules: bool,
     ) -> Option<(usize, usize)> {
         for &(a, b) in &self.pairs_ms {
-            if self.ms_hit(fk, cs, a, b, capsules) {
+            if self.hit(self.moving_side(fk, cs, a), self.static_side(b), capsules) {
                 let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
                 return Some((m.link, s.link));
             }
         }
         for &(a, b) in &self.pairs_mm {
-            if self.mm_hit(fk, cs, a, b, capsules) {
+            if self.hit(
+                self.moving_side(fk, cs, a),
+                self.moving_side(fk, cs, b),
+                capsules,
+            ) {
                 let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
                 return Some((ma.link, mb.link));
             }
