@@ -40,8 +40,26 @@ impl BoxTarget {
     /// The box of bin `b` of `grid`, its half-widths times `aim` (< 1 aims inside the bin);
     /// `dir_half` is the direction cell's inscribed radius (rad).
     pub(crate) fn new(grid: &Grid, b: Bin, dir_half: f64, aim: f64) -> BoxTarget {
+        Self::with_rotation(
+            grid,
+            b,
+            grid.orientation_matrix(b.orientation),
+            dir_half,
+            aim,
+        )
+    }
+
+    /// [`Self::new`] given the bin's centre rotation `r` (`grid.orientation_matrix`, e.g. from a
+    /// table).
+    #[inline]
+    pub(crate) fn with_rotation(
+        grid: &Grid,
+        b: Bin,
+        r: Matrix3<f64>,
+        dir_half: f64,
+        aim: f64,
+    ) -> BoxTarget {
         let (pos, roll) = grid.half_widths();
-        let r = grid.orientation_matrix(b.orientation);
         BoxTarget {
             p: grid.voxel_center(b.voxel),
             d: r.column(0).into(),
@@ -57,7 +75,7 @@ impl BoxTarget {
     #[inline]
     pub(crate) fn residual(&self, f: &Frame) -> [f64; 6] {
         let dp = self.p - f.p;
-        let rerr = Rotation3::from_matrix_unchecked(self.r * f.r.transpose()).scaled_axis();
+        let rerr = log_map(&(self.r * f.r.transpose()));
         let along = rerr.dot(&self.d);
         let perp = rerr - self.d * along;
         let pn = perp.norm();
@@ -91,6 +109,26 @@ impl BoxTarget {
         let mut n = Normal::default();
         n.factor(arm, s, jac, self.w, lambda) && n.step(arm, jac, self.w, e, q)
     }
+}
+
+/// Rotation vector (axis × angle) of the rotation matrix `m`: from its skew part and trace,
+/// with nalgebra's eigen-based path near a half turn (where the skew part vanishes).
+#[inline]
+pub(crate) fn log_map(m: &Matrix3<f64>) -> Vector3<f64> {
+    let c = (m[(0, 0)] + m[(1, 1)] + m[(2, 2)] - 1.0) * 0.5;
+    if c < -0.9 {
+        return Rotation3::from_matrix_unchecked(*m).scaled_axis();
+    }
+    let v = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) * 0.5;
+    let s = v.norm();
+    if s < 1e-12 {
+        return v;
+    }
+    v * (s.atan2(c.min(1.0)) / s)
 }
 
 /// The Cholesky factor of the damped normal matrix JᵀWJ + λ(I + diag) at one configuration, for
@@ -228,4 +266,44 @@ pub(crate) fn direction_neighbours(directions: &[Vector3<f64>], k: usize) -> Vec
             o.iter().take(k).map(|&(_, j)| j as u16).collect()
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The skew/trace log map recovers axis × angle of random rotations of every size, small
+    /// ones and ones near a half turn included, at least as closely as nalgebra's.
+    #[test]
+    fn log_map_matches_nalgebra() {
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
+        for i in 0..20_000 {
+            let axis = nalgebra::Unit::new_normalize(Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            ));
+            let angle = match i % 4 {
+                0 => rng.random_range(0.0..1e-6),
+                1 => std::f64::consts::PI - rng.random_range(0.0..1e-3),
+                _ => rng.random_range(0.0..std::f64::consts::PI),
+            };
+            let r = Rotation3::from_axis_angle(&axis, angle);
+            let fast = log_map(r.matrix());
+            let truth = axis.into_inner() * angle;
+            // Near a half turn axis × π and −axis × π are the same rotation.
+            let d = (fast - truth).norm().min((fast + truth).norm());
+            // (The half-turn fallback is nalgebra's, whose acos loses digits there.)
+            let tol = if angle > 2.6 {
+                1e-7
+            } else {
+                1e-12 + 1e-12 * angle
+            };
+            assert!(d < tol, "angle {angle}: {fast:?} vs {truth:?}");
+            let na = r.scaled_axis();
+            let dn = (na - truth).norm().min((na + truth).norm());
+            assert!(d <= dn.max(tol), "angle {angle}: worse than nalgebra");
+        }
+    }
 }

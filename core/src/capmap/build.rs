@@ -51,7 +51,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use rand::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
-use std::collections::{HashMap, VecDeque};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 use std::time::Instant;
@@ -198,6 +198,9 @@ const CHUNK: u64 = 1 << 16;
 const LAMBDA: f64 = 1e-3;
 /// Attempts of the completion phase per unreached bin and stage.
 const MAX_TRIES: u8 = 32;
+/// A completion attempt takes another step only when the last one cut the residual's norm to
+/// less than this fraction.
+const CONTINUE_RATIO: f64 = 0.5;
 /// Frontier seeds per work unit.
 const SEED_CHUNK: usize = 256;
 /// Sample ids of frontier samples (for the representative keys) have this bit set.
@@ -243,6 +246,7 @@ fn precedes(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> bool 
 const BATCH: usize = 64;
 /// Largest arm handled.
 use super::boxik::{BoxTarget, MAX_DOF};
+use super::huge::HugeArray;
 
 /// A collision-free sample waiting to be counted.
 #[derive(Clone, Copy)]
@@ -252,6 +256,11 @@ struct Pending {
     slot: u32,
     key: u64,
     q: [f64; MAX_DOF],
+}
+
+#[inline]
+fn norm2(e: &[f64; 6]) -> f64 {
+    e.iter().map(|x| x * x).sum()
 }
 
 fn splitmix(mut x: u64) -> u64 {
@@ -286,6 +295,8 @@ struct Ctx<'a> {
     /// Lattice neighbours of each direction, and the direction cells' inscribed radius.
     dir_nbrs: Vec<Vec<u16>>,
     dir_half: f64,
+    /// Centre rotation of every orientation bin (`Grid::orientation_matrix`).
+    rot: Vec<nalgebra::Matrix3<f64>>,
 }
 
 impl Ctx<'_> {
@@ -302,7 +313,7 @@ impl Ctx<'_> {
 
 /// Per-thread accumulator over the build box.
 struct Acc {
-    counts: memmap2::MmapMut,
+    counts: HugeArray<u8>,
     /// Collision-free samples waiting to be counted (batched so their cache misses overlap).
     pending: Vec<Pending>,
     vox: Vec<u32>,
@@ -327,9 +338,12 @@ struct Acc {
     fk0: ArmScratch,
     /// Bins this thread tried to reach in the current round.
     attempted: Vec<u64>,
+    /// Bins reached by the current work unit of the completion phase (later seeds of the unit
+    /// skip them; per unit, so which thread runs which unit does not matter).
+    unit_hits: HashSet<u64, BuildHasherDefault<BinHasher>>,
     /// Bins and voxels reached by targeted (completion) samples: bitsets, merged by OR, so a
     /// bin's count stays its uniform count (at least 1 when marked) whatever the threads.
-    marks: Vec<u64>,
+    marks: HugeArray<u64>,
     vox_marks: Vec<u64>,
 }
 
@@ -337,16 +351,8 @@ impl Acc {
     fn new(ctx: &Ctx) -> Acc {
         let v = ctx.grid.voxel_count();
         let dof = ctx.arm.dof();
-        let mut counts = memmap2::MmapMut::map_anon((v * ctx.o).max(1))
-            .expect("anonymous memory for the bin counts");
-        #[cfg(target_os = "linux")]
-        {
-            // Huge pages: the counts are hit at random; 4 KiB pages would make every hit a TLB miss.
-            let _ = counts.advise(memmap2::Advice::HugePage);
-        }
-        counts[0] = 0;
         Acc {
-            counts,
+            counts: HugeArray::zeroed(v * ctx.o),
             pending: Vec::with_capacity(BATCH),
             vox: vec![0; v],
             rep_key: vec![u64::MAX; v * REP_FACES],
@@ -366,11 +372,12 @@ impl Acc {
             normal0: super::boxik::Normal::default(),
             fk0: ArmScratch::new(ctx.arm),
             attempted: Vec::new(),
-            marks: if ctx.reached.is_empty() {
-                Vec::new()
+            unit_hits: HashSet::default(),
+            marks: HugeArray::zeroed(if ctx.reached.is_empty() {
+                0
             } else {
-                vec![0; (v * ctx.o).div_ceil(64)]
-            },
+                (v * ctx.o).div_ceil(64)
+            }),
             vox_marks: vec![0; v.div_ceil(64)],
         }
     }
@@ -378,18 +385,34 @@ impl Acc {
     /// Record a collision-free configuration `q` (in `self.q`) with pose `f`.
     #[inline(always)]
     fn record(&mut self, ctx: &Ctx, f: &Frame, id: u64) {
-        self.free += 1;
         let Some(v) = ctx.grid.voxel_of(&f.p) else {
+            self.free += 1;
             self.outside += 1;
             return;
         };
         let o = ctx.grid.orientation_of(&f.r);
+        self.record_in(
+            ctx,
+            f,
+            id,
+            Bin {
+                voxel: v,
+                orientation: o,
+            },
+        );
+    }
+
+    /// [`Self::record`] when the bin `b` of `f` is known.
+    #[inline(always)]
+    fn record_in(&mut self, ctx: &Ctx, f: &Frame, id: u64, b: Bin) {
+        self.free += 1;
+        let (v, o) = (b.voxel, b.orientation);
         let bin = v as usize * ctx.o + o as usize;
         // Representative: nearest the voxel centre (tie: a hash of the sample).
         let h = ctx.grid.params.voxel;
         let mut d2 = 0.0;
         for a in 0..3 {
-            let centre = ((f.p[a] / h).floor() + 0.5) * h;
+            let centre = (super::grid::fast_floor(f.p[a] / h) + 0.5) * h;
             d2 += (f.p[a] - centre) * (f.p[a] - centre);
         }
         let key = ((d2 as f32).to_bits() as u64) << 32 | (splitmix(id ^ ctx.seed) & 0xffff_ffff);
@@ -488,6 +511,7 @@ impl Acc {
         let dof = arm.dof();
         let rolls = g.params.rolls;
         let mut nbrs = [0u64; 6 + 16 * 3 + 2];
+        self.unit_hits.clear();
         for (i, sd) in seeds.iter().enumerate() {
             let id0 = (first + i as u64) * 64 * fr.iterations as u64;
             let b = g.bin(sd.bin);
@@ -516,7 +540,7 @@ impl Acc {
             let y: nalgebra::Vector3<f64> = f0.r.column(1).into();
             for &k2 in ctx.dir_nbrs[k as usize].iter().take(16) {
                 // The seed's roll seen from the neighbour direction, and the rolls beside it.
-                let r2 = g.roll_bin(g.roll_of(k2 as usize, &x, &y));
+                let r2 = g.roll_bin_of(k2 as usize, &x, &y);
                 let around = if rolls > 2 {
                     [0, 1, rolls - 1]
                 } else {
@@ -546,11 +570,13 @@ impl Acc {
             for (t, &nb) in nbrs[..m].iter().enumerate() {
                 let nbi = nb as usize;
                 // (Not this thread's own counts: which thread runs which seed must not matter.)
-                if ctx.was_reached(nbi) || ctx.tried_out(nbi) {
+                if ctx.was_reached(nbi) || ctx.tried_out(nbi) || self.unit_hits.contains(&nb) {
                     continue;
                 }
                 self.attempted.push(nb);
-                let target = BoxTarget::new(g, g.bin(nb), ctx.dir_half, fr.aim);
+                let nbin = g.bin(nb);
+                let r = ctx.rot[nbin.orientation as usize];
+                let target = BoxTarget::with_rotation(g, nbin, r, ctx.dir_half, fr.aim);
                 for j in 0..dof {
                     self.q[j] = sd.q[j] as f64;
                 }
@@ -580,18 +606,26 @@ impl Acc {
                     }
                     let f = fk_all(arm, &mut self.fk, &self.q);
                     self.samples += 1;
-                    let Some(hit) = g.discretize_frame(&f) else {
+                    let Some(hb) = g.discretize_frame(&f) else {
                         break;
                     };
-                    let hit = g.index(hit);
+                    let hit = g.index(hb);
                     if !ctx.was_reached(hit as usize) && !ctx.coll.check(&self.fk, &mut self.cs) {
                         let id = FRONTIER_ID | (id0 + t as u64 * fr.iterations as u64 + it as u64);
-                        self.record(ctx, &f, id);
+                        self.record_in(ctx, &f, id, hb);
+                        self.unit_hits.insert(hit);
                     }
                     if hit == nb {
                         break;
                     }
-                    e = target.residual(&f);
+                    // Another step only while the residual shrinks fast: of H1-2's attempts whose
+                    // first step left more than half the residual (10 M at 0.04 m × 50 × 8), 0.08 %
+                    // entered the bin on the second; those steps were a third of the phase.
+                    let e1 = target.residual(&f);
+                    if norm2(&e1) > CONTINUE_RATIO * CONTINUE_RATIO * norm2(&e) {
+                        break;
+                    }
+                    e = e1;
                 }
             }
         }
@@ -663,7 +697,7 @@ impl Acc {
         for (a, b) in self.vox.iter_mut().zip(&o.vox) {
             *a = a.saturating_add(*b);
         }
-        for (a, b) in self.marks.iter_mut().zip(&o.marks) {
+        for (a, b) in self.marks.iter_mut().zip(o.marks.iter()) {
             *a |= *b;
         }
         for (a, b) in self.vox_marks.iter_mut().zip(&o.vox_marks) {
@@ -880,16 +914,10 @@ pub fn build(
         subtree[j] = subtree[j + 1] * n[j + 1] as u64;
     }
     let pass = subtree[0] * n[0] as u64;
-    let reached: Vec<AtomicU64> = match opts.frontier {
-        Some(_) => (0..grid.bin_count().div_ceil(64))
-            .map(|_| AtomicU64::new(0))
-            .collect(),
-        None => Vec::new(),
-    };
-    let tries: Vec<AtomicU8> = match opts.frontier {
-        Some(_) => (0..grid.bin_count()).map(|_| AtomicU8::new(0)).collect(),
-        None => Vec::new(),
-    };
+    let with_frontier = opts.frontier.is_some() as usize;
+    let reached: HugeArray<AtomicU64> =
+        HugeArray::zeroed(with_frontier * grid.bin_count().div_ceil(64) as usize);
+    let tries: HugeArray<AtomicU8> = HugeArray::zeroed(with_frontier * grid.bin_count() as usize);
     let ctx = Ctx {
         arm,
         coll: &coll,
@@ -909,6 +937,9 @@ pub fn build(
                 .min(grid.params.directions as usize - 1),
         ),
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
+        rot: (0..grid.orientations() as u32)
+            .map(|o| grid.orientation_matrix(o))
+            .collect(),
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
@@ -1011,7 +1042,7 @@ pub fn build(
                         });
                     }
                 }
-                for t in &tries {
+                for t in tries.iter() {
                     t.store(0, Ordering::Relaxed);
                 }
             }

@@ -121,6 +121,49 @@ pub struct Grid {
 }
 
 /// Roll reference frame (y_ref, z_ref) of a unit direction `d`.
+/// `x.floor()` for |x| < 2⁶³ and NaN without a libm call (baseline x86-64 has no rounding
+/// instruction); beyond that range a finite value of the same sign.
+#[inline]
+pub(crate) fn fast_floor(x: f64) -> f64 {
+    if x.is_nan() {
+        return x;
+    }
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// atan2 within 2e-6 rad (an 11th-degree odd minimax polynomial on [0, 1] and octant reduction).
+#[inline]
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
+    if hi == 0.0 {
+        return y.atan2(x);
+    }
+    let a = lo / hi;
+    let s = a * a;
+    let p = ((((-0.011_721_20 * s + 0.052_653_32) * s - 0.116_432_87) * s + 0.193_543_46) * s
+        - 0.332_623_47)
+        * s
+        + 0.999_977_26;
+    let mut r = p * a;
+    if ay > ax {
+        r = std::f64::consts::FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
 fn reference(d: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let y = Vector3::y() - d * d.y;
     let y = if y.norm() > 1e-9 {
@@ -239,7 +282,7 @@ impl Grid {
     pub fn voxel_of(&self, p: &Vector3<f64>) -> Option<u32> {
         let mut v = 0u64;
         for a in 0..3 {
-            let i = (p[a] * self.inv_voxel).floor();
+            let i = fast_floor(p[a] * self.inv_voxel);
             let l = i - self.bbox.lo[a] as f64;
             // Also rejects NaN.
             if !(l >= 0.0 && l < self.bbox.dims[a] as f64) {
@@ -293,13 +336,33 @@ impl Grid {
         let x: Vector3<f64> = r.column(0).into();
         let y: Vector3<f64> = r.column(1).into();
         let k = self.lattice.nearest(&x);
-        let roll = self.roll_of(k, &x, &y);
-        k as u32 * self.params.rolls + self.roll_bin(roll)
+        k as u32 * self.params.rolls + self.roll_bin_of(k, &x, &y)
+    }
+
+    /// `roll_bin(roll_of(k, x, y))`, with a polynomial arctangent (error < 1e-5 rad) and the exact
+    /// one only when that lands within 1e-4 rad of a bin edge: the same bins, without a libm call
+    /// per sample.
+    #[inline]
+    pub fn roll_bin_of(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> u32 {
+        let (s, c) = self.roll_sin_cos(k, x, y);
+        let u = (fast_atan2(s, c) + PI) * self.inv_roll_width;
+        let f = u - fast_floor(u);
+        if f * self.roll_width < 1e-4 || (1.0 - f) * self.roll_width < 1e-4 {
+            return self.roll_bin(s.atan2(c));
+        }
+        (u as u32).min(self.params.rolls - 1)
     }
 
     /// Roll (rad, in [−π, π]) of E's y axis `y` about lattice direction `k`, E's x axis being `x`.
     #[inline]
     pub fn roll_of(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> f64 {
+        let (s, c) = self.roll_sin_cos(k, x, y);
+        s.atan2(c)
+    }
+
+    /// The (unnormalized) sine and cosine whose arctangent is [`Self::roll_of`].
+    #[inline]
+    fn roll_sin_cos(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> (f64, f64) {
         let d = self.lattice.direction(k);
         let c = x.dot(&d);
         let yt = if c > -1.0 + 1e-9 {
@@ -310,7 +373,7 @@ impl Grid {
             y - d * y.dot(&d)
         };
         let (yr, zr) = &self.refs[k];
-        yt.dot(zr).atan2(yt.dot(yr))
+        (yt.dot(zr), yt.dot(yr))
     }
 
     /// Roll bin of a roll angle in [−π, π].
@@ -318,6 +381,11 @@ impl Grid {
     pub fn roll_bin(&self, roll: f64) -> u32 {
         let b = ((roll + PI) * self.inv_roll_width) as u32;
         b.min(self.params.rolls - 1)
+    }
+
+    /// Width of a roll bin (rad).
+    pub fn roll_width(&self) -> f64 {
+        self.roll_width
     }
 
     /// Centre roll angle of roll bin `r`.
@@ -404,5 +472,88 @@ impl Grid {
             [coords[0], -coords[1] - 1, coords[2]],
             mk * self.params.rolls + mr,
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn fast_floor_is_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            1e-300,
+            0.5,
+            1.0,
+            3.999_999,
+            1e15 + 0.5,
+            -1e15 - 0.5,
+        ] {
+            assert_eq!(fast_floor(x), x.floor(), "{x}");
+        }
+        assert!(fast_floor(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn fast_atan2_is_within_its_bound() {
+        let mut worst = 0.0f64;
+        for i in 0..100_000 {
+            let t = -PI + 2.0 * PI * i as f64 / 100_000.0;
+            let r = 0.1 + (i % 7) as f64;
+            let (y, x) = (r * t.sin(), r * t.cos());
+            worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+        }
+        assert!(worst < 2e-6, "{worst}");
+    }
+
+    /// The fast roll bin is the exact one, also for rolls on and next to the bin edges.
+    #[test]
+    fn roll_bin_of_matches_the_exact_roll() {
+        let arm_box = VoxelBox {
+            lo: [-2, -2, -2],
+            dims: [4, 4, 4],
+        };
+        let g = Grid::new(GridParams::default(), arm_box).unwrap();
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        let w = 2.0 * PI / g.params.rolls as f64;
+        for i in 0..200_000 {
+            let k = rng.random_range(0..g.params.directions as usize);
+            // A roll on an edge, within 1e-9..1e-3 rad of one, or anywhere.
+            let roll = match i % 3 {
+                0 => -PI + w * rng.random_range(0..=g.params.rolls) as f64,
+                1 => {
+                    -PI + w * rng.random_range(0..g.params.rolls) as f64
+                        + rng.random_range(-1e-3..1e-3) * 10f64.powi(-rng.random_range(0..6))
+                }
+                _ => rng.random_range(-PI..PI),
+            };
+            // Approach exactly on the lattice direction, or tilted off it.
+            let tilt = Rotation3::from_scaled_axis(Vector3::new(
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+            ));
+            let tilt = if i % 2 == 0 {
+                Rotation3::identity()
+            } else {
+                tilt
+            };
+            let r = tilt.into_inner()
+                * g.orientation_matrix(k as u32 * g.params.rolls)
+                * Rotation3::from_axis_angle(&Vector3::x_axis(), roll + PI - w / 2.0).into_inner();
+            let x: Vector3<f64> = r.column(0).into();
+            let y: Vector3<f64> = r.column(1).into();
+            assert_eq!(
+                g.roll_bin_of(k, &x, &y),
+                g.roll_bin(g.roll_of(k, &x, &y)),
+                "direction {k}, roll {roll}"
+            );
+        }
     }
 }

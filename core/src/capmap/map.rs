@@ -10,7 +10,7 @@
 //! | `voxel_counts` | u32 | compact voxels | collision-free sampled configurations in the voxel (saturating) |
 //! | `voxel_rank` | u32 | compact voxels + 1 | index of the voxel's first reachable bin in `bin_counts` |
 //! | `voxel_bits` | u64 | compact voxels × ⌈O/64⌉ | bit `o`: orientation bin `o` of the voxel is reachable |
-//! | `bin_counts` | u4 (two per byte, low nibble first) | reachable bins | count class of each reachable bin, voxel-major (see [`encode_count`]) |
+//! | `bin_counts` | u2 (four per byte, lowest bits first) | reachable bins | count class of each reachable bin, voxel-major (see [`encode_count`]) |
 //! | `reps` | u16 | compact voxels × 6 × dof | representative configuration per voxel and approach face (±x, ±y, ±z), joints quantized over their limits; `u16::MAX` in joint 0 = none |
 //! | `inverse_bits` | u64 | O × ⌈voxels/64⌉ | the same occupancy orientation-major (bit `v` of row `o`): the inverse map |
 //! | `inverse_rot` | f32 | O × 4 | ee_from_base rotation (x, y, z, w) of each orientation bin centre |
@@ -112,7 +112,7 @@ pub struct Lookup {
     /// The bin of the pose, None when the pose is outside the map's box (then unreachable).
     pub bin: Option<Bin>,
     /// Configurations of the bin (0: unreachable), as the lower end of its stored count class
-    /// (exact up to 8, see [`encode_count`]).
+    /// (1, 2, 4 or 16, see [`encode_count`]).
     pub count: u8,
 }
 
@@ -199,7 +199,7 @@ fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 10] {
         voxels * 4,
         (voxels + 1) * 4,
         voxels * words * 8,
-        (meta.reachable_bins as usize).div_ceil(2),
+        (meta.reachable_bins as usize).div_ceil(4),
         voxels * super::map::REP_FACES * meta.dof * 2,
         o * inv_words * 8,
         o * 4 * 4,
@@ -463,7 +463,7 @@ impl CapabilityMap {
             rank += x.count_ones() as usize;
         }
         rank += (bits[w] & ((1u64 << b) - 1)).count_ones() as usize;
-        nibble(self.bin_counts(), rank)
+        count_at(self.bin_counts(), rank)
     }
 
     /// Configuration count of a bin (0 when unreachable).
@@ -573,7 +573,7 @@ impl CapabilityMap {
             let mut i = 0usize;
             (0..o as u32).filter_map(move |ori| {
                 if bits[ori as usize / 64] >> (ori % 64) & 1 == 1 {
-                    let n = nibble(counts, base + i);
+                    let n = count_at(counts, base + i);
                     i += 1;
                     Some((
                         Bin {
@@ -600,42 +600,44 @@ impl CapabilityMap {
     }
 }
 
-/// Upper ends of the count classes 9..=15 (classes 1..=8 are the exact counts 1..=8).
-const CLASS_TOP: [u8; 7] = [14, 23, 37, 60, 98, 158, 255];
+/// Lower ends of the four count classes: 1, 2–3, 4–15, 16 and more (powers of four: a log
+/// scale for pictures and an order for IK seeds; 2 bits per reachable bin keep the largest map,
+/// H1-2's 7·10⁷ bins at the reference grid, within the file budget).
+const CLASS_LOW: [u8; 4] = [1, 2, 4, 16];
 
-/// Count class (1..=15) of a bin's configuration count `n` ≥ 1 (saturating u8): exact up to 8,
-/// then geometric classes [9, 14], [15, 23], [24, 37], [38, 60], [61, 98], [99, 158], [159, 255].
+/// Count class (0..=3) of a reachable bin's configuration count `n` (saturating u8; 0, a bin
+/// reached only by the completion phase, is class 0 like 1).
 #[inline]
 pub fn encode_count(n: u8) -> u8 {
-    if n <= 8 {
-        return n.max(1);
+    match n {
+        0..=1 => 0,
+        2..=3 => 1,
+        4..=15 => 2,
+        _ => 3,
     }
-    9 + CLASS_TOP.iter().position(|&t| n <= t).unwrap_or(6) as u8
 }
 
-/// Lower ends of the count classes 9..=15.
-const CLASS_LOW: [u8; 7] = [9, 15, 24, 38, 61, 99, 159];
-
-/// The count a class stands for: its lower end (so a reachable bin decodes to ≥ 1).
+/// The count a class stands for: its lower end (≥ 1).
 #[inline]
 pub fn decode_count(c: u8) -> u8 {
-    match c {
-        0..=8 => c,
-        _ => CLASS_LOW[(c as usize - 9).min(6)],
-    }
+    CLASS_LOW[(c & 3) as usize]
 }
 
-/// The `i`-th 4-bit class of a nibble array, decoded.
+/// The `i`-th 2-bit class of a packed array, decoded.
 #[inline]
-fn nibble(b: &[u8], i: usize) -> u8 {
-    decode_count((b[i / 2] >> ((i % 2) * 4)) & 15)
+fn count_at(b: &[u8], i: usize) -> u8 {
+    decode_count(b[i / 4] >> ((i % 4) * 2))
 }
 
-/// Pack count classes two per byte (low nibble first).
+/// Pack count classes four per byte (lowest bits first).
 pub(crate) fn pack_counts(counts: &[u8]) -> Vec<u8> {
     counts
-        .chunks(2)
-        .map(|c| encode_count(c[0]) | c.get(1).map_or(0, |&n| encode_count(n) << 4))
+        .chunks(4)
+        .map(|c| {
+            c.iter()
+                .enumerate()
+                .fold(0u8, |a, (k, &n)| a | encode_count(n) << (2 * k))
+        })
         .collect()
 }
 
@@ -662,23 +664,24 @@ mod tests {
     #[test]
     fn count_classes_round_trip_to_their_lower_end() {
         let mut last = 0;
-        for n in 1..=255u8 {
+        for n in 0..=255u8 {
             let c = encode_count(n);
-            assert!((1..=15).contains(&c), "{n} -> {c}");
+            assert!(c <= 3, "{n} -> {c}");
             assert!(c >= last, "classes are monotone");
             last = c;
             let d = decode_count(c);
-            assert!(d <= n && d >= 1, "{n} -> {c} -> {d}");
+            assert!(d <= n.max(1) && d >= 1, "{n} -> {c} -> {d}");
             assert_eq!(encode_count(d), c, "the lower end is in its class");
-            if n <= 8 {
-                assert_eq!(d, n);
-            }
         }
-        let packed = pack_counts(&[1, 200, 7]);
+        assert_eq!(
+            [1, 2, 3, 4, 15, 16, 255].map(encode_count),
+            [0, 1, 1, 2, 2, 3, 3]
+        );
+        let packed = pack_counts(&[1, 200, 7, 2, 3]);
         assert_eq!(packed.len(), 2);
         assert_eq!(
-            [nibble(&packed, 0), nibble(&packed, 1), nibble(&packed, 2)],
-            [1, 159, 7]
+            (0..5).map(|i| count_at(&packed, i)).collect::<Vec<_>>(),
+            [1, 16, 4, 2, 2]
         );
     }
 }

@@ -20,6 +20,7 @@ pub mod cache;
 pub mod direction;
 pub mod file;
 pub mod grid;
+mod huge;
 pub mod inverse;
 pub mod map;
 pub mod mirror;

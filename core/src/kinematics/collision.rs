@@ -37,6 +37,73 @@ struct PairSide<'a>(
     &'a [Vector3<f64>; 2],
 );
 
+/// A node of the static shapes' bounding-sphere tree: its sphere, the index after its subtree
+/// (where the walk goes when the sphere is missed), and the static shape of a leaf.
+#[derive(Clone, Copy, Debug)]
+struct SphereNode {
+    center: Vector3<f64>,
+    radius: f64,
+    skip: u32,
+    leaf: u32,
+}
+
+const INNER: u32 = u32::MAX;
+
+/// Top-down bounding-sphere tree over `items` (static shape indices): split at the median along
+/// the axis of widest centre spread.
+fn sphere_tree(items: &mut [u32], shapes: &[Placed], out: &mut Vec<SphereNode>) {
+    let at = out.len();
+    let n = items.len() as f64;
+    let mean = items
+        .iter()
+        .fold(Vector3::zeros(), |a, &i| a + shapes[i as usize].center)
+        / n;
+    let radius = items
+        .iter()
+        .map(|&i| {
+            let s = &shapes[i as usize];
+            (s.center - mean).norm() + s.radius
+        })
+        .fold(0.0, f64::max)
+        + CAPSULE_SLACK;
+    out.push(SphereNode {
+        center: mean,
+        radius,
+        skip: 0,
+        leaf: INNER,
+    });
+    if let [only] = items {
+        out[at] = SphereNode {
+            center: shapes[*only as usize].center,
+            radius: shapes[*only as usize].radius,
+            skip: 0,
+            leaf: *only,
+        };
+    } else {
+        let spread = |k: usize| {
+            let (lo, hi) = items
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                    let x = shapes[i as usize].center[k];
+                    (l.min(x), h.max(x))
+                });
+            hi - lo
+        };
+        let axis = (0..3)
+            .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
+            .unwrap_or(0);
+        items.sort_by(|&a, &b| {
+            shapes[a as usize].center[axis]
+                .total_cmp(&shapes[b as usize].center[axis])
+                .then(a.cmp(&b))
+        });
+        let (l, r) = items.split_at_mut(items.len() / 2);
+        sphere_tree(l, shapes, out);
+        sphere_tree(r, shapes, out);
+    }
+    out[at].skip = out.len() as u32;
+}
+
 /// Slack added to bounding-capsule radii against rounding (m).
 const CAPSULE_SLACK: f64 = 1e-9;
 
@@ -129,11 +196,13 @@ pub struct SelfCollision {
     /// For [`Self::check_level`]: moving shapes, (moving, static) and (moving, moving) pairs grouped
     /// by the highest segment they depend on; `*_start[l]..*_start[l + 1]` is level `l`.
     by_level_moving: Vec<u32>,
-    by_level_ms: Vec<(u32, u32)>,
     by_level_mm: Vec<(u32, u32)>,
     moving_start: Vec<usize>,
-    ms_start: Vec<usize>,
     mm_start: Vec<usize>,
+    /// Bounding-sphere tree over the static shapes (depth-first, with skip links), and which
+    /// static shapes each moving shape is checked against (`moving × statics`, row-major).
+    tree: Vec<SphereNode>,
+    ms_checked: Vec<bool>,
     pub link_names: Vec<String>,
 }
 
@@ -242,7 +311,15 @@ impl SelfCollision {
         let singles: Vec<(u32, u32)> = (0..moving.len() as u32).map(|m| (m, 0)).collect();
         let (by_level_moving, moving_start) = group(&singles, &|p| seg[p.0 as usize]);
         let by_level_moving = by_level_moving.into_iter().map(|p| p.0).collect();
-        let (by_level_ms, ms_start) = group(&pairs_ms, &|p| seg[p.0 as usize]);
+        let mut ms_checked = vec![false; moving.len() * statics.len()];
+        for &(a, b) in &pairs_ms {
+            ms_checked[a as usize * statics.len() + b as usize] = true;
+        }
+        let mut sphere_nodes = Vec::new();
+        let mut items: Vec<u32> = (0..statics.len() as u32).collect();
+        if !items.is_empty() {
+            sphere_tree(&mut items, &statics, &mut sphere_nodes);
+        }
         let (by_level_mm, mm_start) =
             group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
         SelfCollision {
@@ -253,11 +330,11 @@ impl SelfCollision {
             pairs_ms,
             pairs_mm,
             by_level_moving,
-            by_level_ms,
             by_level_mm,
             moving_start,
-            ms_start,
             mm_start,
+            tree: sphere_nodes,
+            ms_checked,
             link_names: tree.link_names.clone(),
         }
     }
@@ -289,6 +366,31 @@ impl SelfCollision {
     fn static_side(&self, b: u32) -> PairSide<'_> {
         let s = &self.statics[b as usize];
         PairSide(&Frame::IDENTITY, s, &s.center, &s.ends)
+    }
+
+    /// The first static shape (in tree order) that moving shape `a` collides with: the walk skips
+    /// every subtree whose sphere misses `a`'s, so most of the body costs one test.
+    #[inline]
+    fn against_statics(&self, fk: &ArmScratch, cs: &CollisionScratch, a: u32) -> Option<u32> {
+        let ma = self.moving_side(fk, cs, a);
+        let (c, r) = (ma.2, ma.1.radius);
+        let row = &self.ms_checked[a as usize * self.statics.len()..][..self.statics.len()];
+        let mut i = 0;
+        while let Some(n) = self.tree.get(i) {
+            let rr = r + n.radius;
+            if (c - n.center).norm_squared() > rr * rr {
+                i = n.skip as usize;
+                continue;
+            }
+            if n.leaf != INNER && row[n.leaf as usize] {
+                let b = self.static_side(n.leaf);
+                if self.pair(ma.0, ma.1, ma.3, b.0, b.1, b.3) {
+                    return Some(n.leaf);
+                }
+            }
+            i += 1;
+        }
+        None
     }
 
     /// Sphere test, then the capsule test and parry ([`Self::pair`]), or parry alone without
@@ -355,8 +457,8 @@ impl SelfCollision {
             cs.centers[m as usize] = f.p + f.r * mv.center;
             cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
         }
-        for &(a, b) in &self.by_level_ms[self.ms_start[level]..self.ms_start[level + 1]] {
-            if self.hit(self.moving_side(fk, cs, a), self.static_side(b), true) {
+        for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
+            if self.against_statics(fk, cs, m).is_some() {
                 return true;
             }
         }
@@ -372,7 +474,8 @@ impl SelfCollision {
         false
     }
 
-    /// The first colliding (link, link) pair, by link index.
+    /// A colliding (link, link) pair, None when the configuration is collision-free: the first
+    /// found (moving shapes in order against the static body, then moving against moving).
     pub fn first_collision(
         &self,
         fk: &ArmScratch,
@@ -388,18 +491,28 @@ impl SelfCollision {
         self.first_pair(fk, cs, true)
     }
 
-    /// The pair loop of [`Self::first_collision`] over current `cs` centres and ends; without
-    /// `capsules`, the sphere test then parry alone (the reference the capsule test must match).
+    /// The pair loop of [`Self::first_collision`] over current `cs` centres and ends: the static
+    /// body through the sphere tree; without `capsules`, every pair in turn with the sphere test
+    /// then parry alone (the reference the tree and the capsule test must match).
     fn first_pair(
         &self,
         fk: &ArmScratch,
         cs: &CollisionScratch,
         capsules: bool,
     ) -> Option<(usize, usize)> {
-        for &(a, b) in &self.pairs_ms {
-            if self.hit(self.moving_side(fk, cs, a), self.static_side(b), capsules) {
-                let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-                return Some((m.link, s.link));
+        if capsules {
+            for a in 0..self.moving.len() as u32 {
+                if let Some(b) = self.against_statics(fk, cs, a) {
+                    let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
+                    return Some((m.link, s.link));
+                }
+            }
+        } else {
+            for &(a, b) in &self.pairs_ms {
+                if self.hit(self.moving_side(fk, cs, a), self.static_side(b), false) {
+                    let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
+                    return Some((m.link, s.link));
+                }
             }
         }
         for &(a, b) in &self.pairs_mm {
@@ -456,8 +569,34 @@ mod tests {
         }
     }
 
-    /// The capsule test only skips pairs parry would find apart: the same verdict and the same
-    /// first pair as the sphere test + parry alone, on random configurations of every arm.
+    /// Every colliding (link, link) pair by the sphere test + parry alone over all pairs.
+    fn all_colliding(
+        coll: &SelfCollision,
+        fk: &ArmScratch,
+        cs: &CollisionScratch,
+    ) -> Vec<(usize, usize)> {
+        let ms = coll
+            .pairs_ms
+            .iter()
+            .filter(|&&(a, b)| coll.hit(coll.moving_side(fk, cs, a), coll.static_side(b), false))
+            .map(|&(a, b)| (coll.moving[a as usize].link, coll.statics[b as usize].link));
+        let mm = coll
+            .pairs_mm
+            .iter()
+            .filter(|&&(a, b)| {
+                coll.hit(
+                    coll.moving_side(fk, cs, a),
+                    coll.moving_side(fk, cs, b),
+                    false,
+                )
+            })
+            .map(|&(a, b)| (coll.moving[a as usize].link, coll.moving[b as usize].link));
+        ms.chain(mm).collect()
+    }
+
+    /// The sphere tree and the capsule test only skip pairs parry would find apart: the same
+    /// verdict as the sphere test + parry alone over every pair, the pair reported is one of the
+    /// colliding ones, and the level-wise check agrees, on random configurations of every arm.
     #[test]
     fn capsule_broad_phase_agrees_with_parry() {
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(6);
@@ -476,7 +615,16 @@ mod tests {
                     fk_all(arm, &mut s, &q);
                     let fast = coll.first_collision(&s, &mut cs);
                     let reference = coll.first_pair(&s, &cs, false);
-                    assert_eq!(fast, reference, "{name} {side} q={q:?}");
+                    assert_eq!(fast.is_some(), reference.is_some(), "{name} {side} q={q:?}");
+                    if let Some(p) = fast {
+                        assert!(
+                            all_colliding(&coll, &s, &cs).contains(&p),
+                            "{name} {side}: {p:?} is not a colliding pair, q={q:?}"
+                        );
+                    }
+                    let mut levels = CollisionScratch::default();
+                    let by_level = (0..arm.dof()).any(|l| coll.check_level(&s, &mut levels, l));
+                    assert_eq!(by_level, fast.is_some(), "{name} {side} q={q:?}");
                     hits += fast.is_some() as usize;
                 }
                 assert!(
