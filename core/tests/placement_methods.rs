@@ -192,3 +192,59 @@ fn the_balance_term_adds_the_worst_arm() {
         min_of(&a)
     );
 }
+
+/// `evaluate_placement` walks the ports in port order, reports after each one, stops at the first
+/// error of the callback, and gives what per-port evaluation gives.
+#[test]
+fn evaluate_placement_walks_every_port_in_order() {
+    use trocar::placement::evaluate::{evaluate_placement, EvalOptions, Evaluator, IkEvaluator};
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 30, 5);
+    let problem = Problem::new(&p, vec![&m, &m], &t).unwrap();
+    let placement = plan(&problem, &small_opts(Method::BaseMount)).unwrap();
+    assert!(placement.feasible(), "{:?}", placement.status);
+    let ev = IkEvaluator::new(
+        EvalOptions {
+            samples: 12,
+            ..EvalOptions::default()
+        },
+        3,
+    );
+    let models = [m.as_ref(), m.as_ref()];
+    let mut seen = Vec::new();
+    let all = evaluate_placement(&ev, &placement, &models, &t, |done| {
+        seen.push(done.len());
+        Ok::<_, ()>(())
+    })
+    .unwrap();
+    assert_eq!(all.len(), t.ports.len());
+    assert_eq!(seen, (1..=t.ports.len()).collect::<Vec<_>>());
+    assert!(all.windows(2).all(|w| w[0].port < w[1].port));
+    for r in &all {
+        let port = t.ports.iter().find(|q| q.port == r.port).unwrap();
+        let h = &placement.humanoids[port.humanoid];
+        let one = ev.evaluate_port(
+            m.arm(port.arm),
+            &h.base.world_from_base(),
+            &h.mounts[port.arm.index()],
+            port,
+            &t,
+            placement.table_height,
+        );
+        assert_eq!(
+            (one.reached, one.samples),
+            (r.reached, r.samples),
+            "port {}",
+            r.port
+        );
+    }
+    let stopped = evaluate_placement(&ev, &placement, &models, &t, |done| {
+        if done.len() == 2 {
+            Err(done.len())
+        } else {
+            Ok(())
+        }
+    });
+    assert_eq!(stopped, Err(2));
+}

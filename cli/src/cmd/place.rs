@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::time::Instant;
 use trocar::capmap::cache::{cache_dir, load_or_build, CacheOutcome};
 use trocar::capmap::{BuildEvent, BuildOptions, GridParams};
-use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator, PortReach};
+use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator, PortReach};
 use trocar::placement::method::{check_robots, plan, Method, Placement, PlanOptions, Problem};
 use trocar::placement::mount::Mount;
 use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets, OPTIMIZATION_SALT};
@@ -211,28 +211,13 @@ pub fn evaluate(
     seed: u64,
     tick: &dyn Fn(),
 ) -> Vec<PortReach> {
-    if !placement.feasible() {
-        return Vec::new();
-    }
     let ev = IkEvaluator::new(opts.clone(), seed);
-    let mut out = Vec::new();
-    for port in &eval.ports {
-        let h = &placement.humanoids[port.humanoid];
-        let model = models[port.humanoid];
-        let mount = h.mounts[port.arm.index()];
-        let r = ev.evaluate_port(
-            model.arm(port.arm),
-            &h.base.world_from_base(),
-            &mount,
-            port,
-            eval,
-            placement.table_height,
-        );
-        out.push(r);
-        tick();
-    }
-    out.sort_by_key(|r| r.port);
-    out
+    let done: Result<_, std::convert::Infallible> =
+        evaluate_placement(&ev, placement, models, eval, |_| {
+            tick();
+            Ok(())
+        });
+    done.unwrap_or_else(|e| match e {})
 }
 
 fn mount_json(m: &Mount) -> Value {

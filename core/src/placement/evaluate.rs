@@ -23,9 +23,10 @@
 //! The map also gives the **predicted** reach: the fraction of targets with a candidate in a
 //! reachable bin.
 
+use super::method::Placement;
 use super::mount::Mount;
 use super::targets::{PortTargets, TaskTargets};
-use super::ArmModel;
+use super::{ArmModel, RobotModel};
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
@@ -195,6 +196,37 @@ pub trait Evaluator: Sync {
         targets: &TaskTargets,
         table_height: f64,
     ) -> PortReach;
+}
+
+/// Reach of every port of `targets` at `placement`, in port order (none when the placement is
+/// infeasible): each port's arm at its humanoid's base and mount. `each` sees the reaches so far
+/// after every port (progress; an `Err` stops the walk and is returned).
+pub fn evaluate_placement<E>(
+    ev: &impl Evaluator,
+    placement: &Placement,
+    models: &[&RobotModel],
+    targets: &TaskTargets,
+    mut each: impl FnMut(&[PortReach]) -> Result<(), E>,
+) -> Result<Vec<PortReach>, E> {
+    let mut out = Vec::new();
+    if !placement.feasible() {
+        return Ok(out);
+    }
+    let mut ports: Vec<&PortTargets> = targets.ports.iter().collect();
+    ports.sort_by_key(|p| p.port);
+    for port in ports {
+        let h = &placement.humanoids[port.humanoid];
+        out.push(ev.evaluate_port(
+            models[port.humanoid].arm(port.arm),
+            &h.base.world_from_base(),
+            &h.mounts[port.arm.index()],
+            port,
+            targets,
+            placement.table_height,
+        ));
+        each(&out)?;
+    }
+    Ok(out)
 }
 
 /// The evaluator of the module docs.

@@ -38,7 +38,7 @@ use std::time::{Duration, Instant};
 use trocar::capmap::cache::{cache_dir, load_or_build};
 use trocar::capmap::{BuildEvent, BuildOptions, GridParams};
 use trocar::kinematics::{fk, ArmScratch};
-use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator};
 use trocar::placement::exact::representative_configuration;
 use trocar::placement::method::{check_robots, plan, Method, PlanOptions, Problem, Status};
 use trocar::placement::targets::{
@@ -576,25 +576,15 @@ impl Worker {
             ..EvalOptions::default()
         };
         let ev = IkEvaluator::new(eo, g.seed);
-        let mut reach = Vec::new();
-        for (k, port) in eval.ports.iter().enumerate() {
-            let h = &placement.humanoids[port.humanoid];
-            let r = ev.evaluate_port(
-                robots[port.humanoid].arm(port.arm),
-                &h.base.world_from_base(),
-                &h.mounts[port.arm.index()],
-                port,
-                &eval,
-                placement.table_height,
-            );
-            reach.push(r);
-            let rates: Vec<f64> = reach.iter().map(|r| r.rate).collect();
+        let ports = eval.ports.len().max(1);
+        let reach = evaluate_placement(&ev, &placement, &robots, &eval, |done| {
+            let rates: Vec<f64> = done.iter().map(|r| r.rate).collect();
             pr.report(
                 "verifying",
-                0.6 + 0.4 * (k + 1) as f32 / eval.ports.len() as f32,
+                0.6 + 0.4 * done.len() as f32 / ports as f32,
                 Some(mean(&rates)),
-            )?;
-        }
+            )
+        })?;
         let elapsed = t_lib.elapsed().as_secs_f64();
 
         // Messages.
