@@ -106,12 +106,11 @@ fn main() {
         min: nalgebra::Vector2::new(-1.6, -1.8),
         max: nalgebra::Vector2::new(1.6, 1.8),
     };
-    let grid = BaseGrid::new(
+    let grid = BaseGrid::for_robot(
         &region,
         window,
-        p.table.height_range,
-        m.robot.config.standing_base_height,
-        m.robot.config.crouch_range,
+        &p,
+        &m.robot.config,
         &BaseGridOptions::default(),
     )
     .unwrap();

@@ -40,15 +40,7 @@ fn setup(port_id: usize) -> Setup {
         yaw_step_deg: 30.0,
         height_step: 0.1,
     };
-    let grid = BaseGrid::new(
-        &region,
-        window,
-        p.table.height_range,
-        m.robot.config.standing_base_height,
-        m.robot.config.crouch_range,
-        &opts,
-    )
-    .unwrap();
+    let grid = BaseGrid::for_robot(&region, window, &p, &m.robot.config, &opts).unwrap();
     let mounts = MountSet::new(
         &MountOptions {
             range_deg: 30.0,

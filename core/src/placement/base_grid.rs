@@ -13,7 +13,9 @@
 //! Base-bin index `m = planar · n_rel + k`.
 
 use super::PlacementError;
+use crate::robot::RobotConfig;
 use crate::task::base_region::{BasePose, BaseRegion, Rect2};
+use crate::task::procedure::Procedure;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +100,25 @@ pub struct BaseGrid {
 pub const NONE: u32 = u32::MAX;
 
 impl BaseGrid {
+    /// [`Self::new`] for a robot of `robot` at `procedure`'s table: its table height range, the
+    /// robot's standing base height and crouch range.
+    pub fn for_robot(
+        region: &BaseRegion,
+        window: Rect2,
+        procedure: &Procedure,
+        robot: &RobotConfig,
+        opts: &BaseGridOptions,
+    ) -> Result<BaseGrid, PlacementError> {
+        Self::new(
+            region,
+            window,
+            procedure.table.height_range,
+            robot.standing_base_height,
+            robot.crouch_range,
+            opts,
+        )
+    }
+
     /// Cells of `window` (clipped to the room) admissible in `region`, table heights in
     /// `table_range`, crouches in `crouch_range` below `standing_z`.
     pub fn new(

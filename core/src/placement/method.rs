@@ -343,14 +343,7 @@ fn setups<'a>(problem: &Problem<'a>, opts: &PlanOptions) -> Result<Vec<Setup<'a>
         }
         let ports = [problem.port(h, Side::Left), problem.port(h, Side::Right)];
         let win = window(model, &ports, opts.grid.step).unwrap_or(region.room);
-        let grid = BaseGrid::new(
-            &region,
-            win,
-            p.table.height_range,
-            cfg.standing_base_height,
-            cfg.crouch_range,
-            &opts.grid,
-        )?;
+        let grid = BaseGrid::for_robot(&region, win, p, cfg, &opts.grid)?;
         let t = cfg.tool_mount.translation;
         let mounts = match opts.method {
             Method::Heuristic | Method::Base => MountSet::default_only(t),
