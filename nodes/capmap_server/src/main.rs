@@ -21,8 +21,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use trocar::capmap::cache::{cache_dir, load_or_build, CacheOutcome};
-use trocar::capmap::{BuildEvent, BuildOptions, CapabilityMap, GridParams, MirroredMap};
+use trocar::capmap::cache::{load_or_build, CacheOutcome};
+use trocar::capmap::{BuildEvent, BuildOptions, CapabilityMap, MirroredMap};
 use trocar::robot::{resolve_robot, Robot, Side};
 use trocar_msgs::{
     builtin_interfaces::Time,
@@ -35,6 +35,7 @@ use trocar_msgs::{
     NodeExt,
 };
 use trocar_node::convert::iso_from_pose;
+use trocar_node::map_params;
 use trocar_node::params::ParamSpec;
 use trocar_node::runtime::BoxError;
 use trocar_node::{Logger, RosNode};
@@ -42,34 +43,11 @@ use trocar_node::{Logger, RosNode};
 const NODE: &str = "capmap_server";
 
 fn specs() -> Vec<ParamSpec> {
-    let d = GridParams::default();
-    vec![
+    let mut specs = vec![
         ParamSpec::new(
             "robots",
             V::StringArray(vec!["g1".into()]),
             "robots to serve (robots/<name>)",
-        ),
-        ParamSpec::new("grid.voxel", V::Double(d.voxel), "voxel edge [m]"),
-        ParamSpec::new(
-            "grid.directions",
-            V::Integer(d.directions.into()),
-            "approach directions",
-        ),
-        ParamSpec::new("grid.rolls", V::Integer(d.rolls.into()), "roll bins"),
-        ParamSpec::new(
-            "build.samples",
-            V::Integer(0),
-            "samples per map build; 0: until converged",
-        ),
-        ParamSpec::new(
-            "build.seed",
-            V::Integer(BuildOptions::default().seed as i64),
-            "build seed",
-        ),
-        ParamSpec::new(
-            "cache_dir",
-            V::String(String::new()),
-            "map cache directory; empty: $TROCAR_CACHE_DIR or ~/.cache/trocar",
         ),
         ParamSpec::new("markers.enabled", V::Boolean(true), "publish ~/markers"),
         ParamSpec::new(
@@ -88,7 +66,9 @@ fn specs() -> Vec<ParamSpec> {
             V::Integer(20_000),
             "largest query (request 56 B/pose, response 9 B/pose: 20000 = 1.1 MB in, 180 kB out)",
         ),
-    ]
+    ];
+    specs.extend(map_params::specs(0));
+    specs
 }
 
 /// One robot's map once loaded.
@@ -125,21 +105,11 @@ struct Config {
 
 fn config(n: &RosNode) -> Result<Config, BoxError> {
     let p = &n.params;
-    let grid = GridParams {
-        voxel: p.f64("grid.voxel"),
-        directions: u32::try_from(p.u64("grid.directions")?)?,
-        rolls: u32::try_from(p.u64("grid.rolls")?)?,
-    };
-    grid.validate()?;
-    let samples = p.u64("build.samples")?;
+    let (opts, cache) = map_params::read(p)?;
     let robots = p.strings("robots");
     if robots.is_empty() {
         return Err("parameter 'robots' is empty: name at least one robot".into());
     }
-    let cache = match p.string("cache_dir") {
-        s if s.is_empty() => cache_dir(),
-        s => PathBuf::from(s),
-    };
     let max_points = p.u64("markers.max_points")? as usize;
     let max_messages = p.u64("markers.max_messages")? as usize;
     if max_points == 0 || max_messages < 2 * robots.len() {
@@ -151,12 +121,7 @@ fn config(n: &RosNode) -> Result<Config, BoxError> {
     }
     Ok(Config {
         robots,
-        opts: BuildOptions {
-            grid,
-            samples: (samples > 0).then_some(samples),
-            seed: p.i64("build.seed") as u64,
-            ..BuildOptions::default()
-        },
+        opts,
         cache,
         markers: p.bool("markers.enabled"),
         max_points,

@@ -35,8 +35,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use trocar::capmap::cache::{cache_dir, load_or_build};
-use trocar::capmap::{BuildEvent, BuildOptions, GridParams};
+use trocar::capmap::cache::load_or_build;
+use trocar::capmap::{BuildEvent, BuildOptions};
 use trocar::kinematics::{fk, ArmScratch};
 use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator};
 use trocar::placement::exact::representative_configuration;
@@ -63,6 +63,7 @@ use trocar_node::bag::{BagQos, BagWriter};
 use trocar_node::convert::{
     iso_from_pose, point_from_vector, pose_from_iso, transform_from_iso, vector_from_point,
 };
+use trocar_node::map_params;
 use trocar_node::params::ParamSpec;
 use trocar_node::runtime::BoxError;
 use trocar_node::{Logger, RosNode};
@@ -70,8 +71,7 @@ use trocar_node::{Logger, RosNode};
 const NODE: &str = "placement";
 
 fn specs() -> Vec<ParamSpec> {
-    let g = GridParams::default();
-    vec![
+    let mut specs = vec![
         ParamSpec::new(
             "method",
             V::String("base-mount".into()),
@@ -93,31 +93,6 @@ fn specs() -> Vec<ParamSpec> {
             "placement options YAML (trocar::placement::method::PlanOptions); empty: defaults",
         ),
         ParamSpec::new(
-            "grid.voxel",
-            V::Double(g.voxel),
-            "capability-map voxel edge [m]",
-        ),
-        ParamSpec::new(
-            "grid.directions",
-            V::Integer(g.directions.into()),
-            "capability-map approach directions",
-        ),
-        ParamSpec::new(
-            "grid.rolls",
-            V::Integer(g.rolls.into()),
-            "capability-map roll bins",
-        ),
-        ParamSpec::new(
-            "build.samples",
-            V::Integer(1 << 28),
-            "samples of a map build when a map is not cached",
-        ),
-        ParamSpec::new(
-            "cache_dir",
-            V::String(String::new()),
-            "map cache directory; empty: $TROCAR_CACHE_DIR or ~/.cache/trocar",
-        ),
-        ParamSpec::new(
             "record",
             V::Boolean(true),
             "record every run as a rosbag2 bag",
@@ -137,7 +112,9 @@ fn specs() -> Vec<ParamSpec> {
             V::Double(1.0),
             "wait up to this for the client's feedback subscription before starting",
         ),
-    ]
+    ];
+    specs.extend(map_params::specs(1 << 28));
+    specs
 }
 
 struct Config {
@@ -162,13 +139,7 @@ fn config(n: &RosNode) -> Result<(Config, Duration), BoxError> {
         )
         .map_err(|e| format!("plan.options_file {f}: {e}"))?,
     };
-    let grid = GridParams {
-        voxel: p.f64("grid.voxel"),
-        directions: u32::try_from(p.u64("grid.directions")?)?,
-        rolls: u32::try_from(p.u64("grid.rolls")?)?,
-    };
-    grid.validate()?;
-    let samples = p.u64("build.samples")?;
+    let (build, cache) = map_params::read(p)?;
     let timeout = p.f64("result_timeout_s");
     let wait = p.f64("feedback_wait_s");
     if !(timeout.is_finite() && timeout > 0.0 && wait.is_finite() && wait >= 0.0) {
@@ -184,15 +155,8 @@ fn config(n: &RosNode) -> Result<(Config, Duration), BoxError> {
             eval_samples,
             max_targets: p.u64("max_targets")? as usize,
             plan,
-            build: BuildOptions {
-                grid,
-                samples: (samples > 0).then_some(samples),
-                ..BuildOptions::default()
-            },
-            cache: match p.string("cache_dir") {
-                s if s.is_empty() => cache_dir(),
-                s => PathBuf::from(s),
-            },
+            build,
+            cache,
             record: p.bool("record"),
             bag_dir: PathBuf::from(p.string("bag_dir")),
             feedback_wait: Duration::from_secs_f64(wait),
