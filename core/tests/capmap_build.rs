@@ -6,6 +6,7 @@ mod capmap_common;
 
 use capmap_common::project_robot;
 use std::collections::HashSet;
+use trocar::capmap::mirror::BinCoords;
 use trocar::capmap::{build, validate, BuildOptions, CapabilityMap, GridParams, MirroredMap};
 use trocar::robot::{Robot, Side};
 
@@ -59,10 +60,13 @@ fn recall_precision_and_reach() {
 }
 
 /// Both maps built to convergence (default rule, completion phase) at a coarse grid: the mirrored
-/// left map and the direct right map agree on G1 0.947 (H1 0.979 at 0.1 m × 20 × 4) of the bins either calls
-/// reachable (target 0.99, unmet). Kinematics and collision model are mirror-symmetric (0.06 %
-/// of collision verdicts differ); the gap is that each converged build still misses ~3 % of
-/// rare bins, different ones per build. Guarded at those figures.
+/// left map and the direct right map agree on G1 0.9465 (H1 0.979 at 0.1 m × 20 × 4) of the bins
+/// either calls reachable (target 0.99, unmet). Kinematics and collision model are mirror-symmetric
+/// (0.06 % of collision verdicts differ); the gap is that each converged build still misses ~3 % of
+/// rare bins (99 % of the bins one build has and another lacks were reached by one configuration),
+/// different ones per build: two left-arm builds with different seeds agree no better. So the test
+/// holds the mirror to that noise floor (a wrong reflection of directions or rolls would fall far
+/// below it), and to the absolute figure.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map() {
     // (H1 at 0.1 m × 20 × 4 gives 0.979 in 2 minutes; not run here.)
@@ -75,7 +79,18 @@ fn mirrored_left_map_agrees_with_a_right_map() {
     };
     let (left, lr) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
     let (right, rr) = build(&robot, Side::Right, &o, &|_| {}).unwrap();
-    assert!(lr.converged && rr.converged, "{lr:?} {rr:?}");
+    let other_seed = BuildOptions {
+        seed: o.seed ^ 0x9e37,
+        ..o.clone()
+    };
+    let (left2, lr2) = build(&robot, Side::Left, &other_seed, &|_| {}).unwrap();
+    assert!(
+        lr.converged && rr.converged && lr2.converged,
+        "{lr:?} {rr:?} {lr2:?}"
+    );
+    let jaccard = |a: &HashSet<BinCoords>, b: &HashSet<BinCoords>| {
+        a.intersection(b).count() as f64 / a.union(b).count() as f64
+    };
     let mirrored: HashSet<_> = MirroredMap::new(&left)
         .reachable_bins()
         .map(|(c, _)| c)
@@ -84,15 +99,21 @@ fn mirrored_left_map_agrees_with_a_right_map() {
         .reachable_bins()
         .map(|(b, _)| right.bin_coords(b))
         .collect();
-    let both = mirrored.intersection(&direct).count();
-    let either = mirrored.union(&direct).count();
-    let agree = both as f64 / either as f64;
+    let coords = |m: &CapabilityMap| -> HashSet<_> {
+        m.reachable_bins().map(|(b, _)| m.bin_coords(b)).collect()
+    };
+    let agree = jaccard(&mirrored, &direct);
+    let noise = jaccard(&coords(&left), &coords(&left2));
     eprintln!(
-        "g1 mirror: {} mirrored, {} direct, agreement {agree:.4}",
+        "g1 mirror: {} mirrored, {} direct, agreement {agree:.4}; two left seeds agree {noise:.4}",
         mirrored.len(),
         direct.len()
     );
     assert!(agree >= 0.94, "agreement {agree}");
+    assert!(
+        agree >= noise - 0.01,
+        "mirror {agree} below the seed-to-seed agreement {noise}"
+    );
 }
 
 /// Regression (completion capped at two attempts per bin, aiming at 70 % of the box): the
