@@ -8,7 +8,7 @@ capmap_server:
     grid: { voxel: 0.02, directions: 100, rolls: 12 }
     build:
       samples: 0             # 0: sample until a doubling adds < 1 % bins
-      seed: 1592641178
+      seed: 1592642202       # the library default (`trocar capmap build` uses it too)
     cache_dir: ""            # empty: $TROCAR_CACHE_DIR, else ~/.cache/trocar
     markers:
       enabled: true
@@ -36,6 +36,7 @@ placement:
     grid: { voxel: 0.02, directions: 100, rolls: 12 }
     build:
       samples: 268435456
+      seed: 1592642202
     cache_dir: ""
     record: true
     bag_dir: trocar_bags     # one rosbag2 (MCAP) directory per run; relative to the working directory
