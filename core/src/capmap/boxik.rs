@@ -111,8 +111,14 @@ impl BoxTarget {
     }
 }
 
+/// Squared norm of a residual (the least-squares cost).
+#[inline]
+pub(crate) fn norm2(e: &[f64; 6]) -> f64 {
+    e.iter().map(|x| x * x).sum()
+}
+
 /// Rotation vector (axis × angle) of the rotation matrix `m`: from its skew part and trace,
-/// with nalgebra's eigen-based path near a half turn (where the skew part vanishes).
+/// with nalgebra's general path near a half turn (where the skew part vanishes).
 #[inline]
 pub(crate) fn log_map(m: &Matrix3<f64>) -> Vector3<f64> {
     let c = (m[(0, 0)] + m[(1, 1)] + m[(2, 2)] - 1.0) * 0.5;
@@ -276,7 +282,7 @@ mod tests {
     /// The skew/trace log map recovers axis × angle of random rotations of every size, small
     /// ones and ones near a half turn included, at least as closely as nalgebra's.
     #[test]
-    fn log_map_matches_nalgebra() {
+    fn log_map_recovers_axis_angle() {
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
         for i in 0..20_000 {
             let axis = nalgebra::Unit::new_normalize(Vector3::new(

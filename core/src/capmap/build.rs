@@ -245,7 +245,7 @@ fn precedes(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> bool 
 /// Samples counted at once (see [`Acc::flush`]).
 const BATCH: usize = 64;
 /// Largest arm handled.
-use super::boxik::{BoxTarget, MAX_DOF};
+use super::boxik::{norm2, BoxTarget, MAX_DOF};
 use super::huge::HugeArray;
 
 /// A collision-free sample waiting to be counted.
@@ -256,11 +256,6 @@ struct Pending {
     slot: u32,
     key: u64,
     q: [f64; MAX_DOF],
-}
-
-#[inline]
-fn norm2(e: &[f64; 6]) -> f64 {
-    e.iter().map(|x| x * x).sum()
 }
 
 fn splitmix(mut x: u64) -> u64 {

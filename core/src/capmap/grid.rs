@@ -120,7 +120,6 @@ pub struct Grid {
     inv_roll_width: f64,
 }
 
-/// Roll reference frame (y_ref, z_ref) of a unit direction `d`.
 /// `x.floor()` for |x| < 2⁶³ and NaN without a libm call (baseline x86-64 has no rounding
 /// instruction); beyond that range a finite value of the same sign.
 #[inline]
@@ -164,6 +163,7 @@ fn fast_atan2(y: f64, x: f64) -> f64 {
     }
 }
 
+/// Roll reference frame (y_ref, z_ref) of a unit direction `d`.
 fn reference(d: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let y = Vector3::y() - d * d.y;
     let y = if y.norm() > 1e-9 {
@@ -339,7 +339,7 @@ impl Grid {
         k as u32 * self.params.rolls + self.roll_bin_of(k, &x, &y)
     }
 
-    /// `roll_bin(roll_of(k, x, y))`, with a polynomial arctangent (error < 1e-5 rad) and the exact
+    /// `roll_bin(roll_of(k, x, y))`, with a polynomial arctangent (error < 2e-6 rad) and the exact
     /// one only when that lands within 1e-4 rad of a bin edge: the same bins, without a libm call
     /// per sample.
     #[inline]
@@ -381,11 +381,6 @@ impl Grid {
     pub fn roll_bin(&self, roll: f64) -> u32 {
         let b = ((roll + PI) * self.inv_roll_width) as u32;
         b.min(self.params.rolls - 1)
-    }
-
-    /// Width of a roll bin (rad).
-    pub fn roll_width(&self) -> f64 {
-        self.roll_width
     }
 
     /// Centre roll angle of roll bin `r`.

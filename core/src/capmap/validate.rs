@@ -5,7 +5,7 @@
 //!
 //! Each works for the map's own arm and, through [`MirroredMap`], for the other arm.
 
-use super::boxik::BoxTarget;
+use super::boxik::{norm2, BoxTarget};
 use super::grid::Bin;
 use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
@@ -210,7 +210,7 @@ fn into_bin(
             return true;
         }
         let e = target.residual(&f);
-        let cost: f64 = e.iter().map(|x| x * x).sum();
+        let cost = norm2(&e);
         lambda = if cost < last {
             (lambda * 0.5_f64).max(1e-6)
         } else {

@@ -53,17 +53,23 @@ const INNER: u32 = u32::MAX;
 /// the axis of widest centre spread.
 fn sphere_tree(items: &mut [u32], shapes: &[Placed], out: &mut Vec<SphereNode>) {
     let at = out.len();
-    let n = items.len() as f64;
+    if let [only] = *items {
+        let s = &shapes[only as usize];
+        out.push(SphereNode {
+            center: s.center,
+            radius: s.radius,
+            skip: at as u32 + 1,
+            leaf: only,
+        });
+        return;
+    }
     let mean = items
         .iter()
         .fold(Vector3::zeros(), |a, &i| a + shapes[i as usize].center)
-        / n;
+        / items.len() as f64;
     let radius = items
         .iter()
-        .map(|&i| {
-            let s = &shapes[i as usize];
-            (s.center - mean).norm() + s.radius
-        })
+        .map(|&i| (shapes[i as usize].center - mean).norm() + shapes[i as usize].radius)
         .fold(0.0, f64::max)
         + CAPSULE_SLACK;
     out.push(SphereNode {
@@ -72,35 +78,26 @@ fn sphere_tree(items: &mut [u32], shapes: &[Placed], out: &mut Vec<SphereNode>) 
         skip: 0,
         leaf: INNER,
     });
-    if let [only] = items {
-        out[at] = SphereNode {
-            center: shapes[*only as usize].center,
-            radius: shapes[*only as usize].radius,
-            skip: 0,
-            leaf: *only,
-        };
-    } else {
-        let spread = |k: usize| {
-            let (lo, hi) = items
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
-                    let x = shapes[i as usize].center[k];
-                    (l.min(x), h.max(x))
-                });
-            hi - lo
-        };
-        let axis = (0..3)
-            .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
-            .unwrap_or(0);
-        items.sort_by(|&a, &b| {
-            shapes[a as usize].center[axis]
-                .total_cmp(&shapes[b as usize].center[axis])
-                .then(a.cmp(&b))
-        });
-        let (l, r) = items.split_at_mut(items.len() / 2);
-        sphere_tree(l, shapes, out);
-        sphere_tree(r, shapes, out);
-    }
+    let spread = |k: usize| {
+        let (lo, hi) = items
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &i| {
+                let x = shapes[i as usize].center[k];
+                (l.min(x), h.max(x))
+            });
+        hi - lo
+    };
+    let axis = (0..3)
+        .max_by(|&a, &b| spread(a).total_cmp(&spread(b)))
+        .unwrap_or(0);
+    items.sort_by(|&a, &b| {
+        shapes[a as usize].center[axis]
+            .total_cmp(&shapes[b as usize].center[axis])
+            .then(a.cmp(&b))
+    });
+    let (l, r) = items.split_at_mut(items.len() / 2);
+    sphere_tree(l, shapes, out);
+    sphere_tree(r, shapes, out);
     out[at].skip = out.len() as u32;
 }
 
@@ -201,7 +198,7 @@ pub struct SelfCollision {
     mm_start: Vec<usize>,
     /// Bounding-sphere tree over the static shapes (depth-first, with skip links), and which
     /// static shapes each moving shape is checked against (`moving × statics`, row-major).
-    tree: Vec<SphereNode>,
+    static_tree: Vec<SphereNode>,
     ms_checked: Vec<bool>,
     pub link_names: Vec<String>,
 }
@@ -315,10 +312,10 @@ impl SelfCollision {
         for &(a, b) in &pairs_ms {
             ms_checked[a as usize * statics.len() + b as usize] = true;
         }
-        let mut sphere_nodes = Vec::new();
+        let mut static_tree = Vec::new();
         let mut items: Vec<u32> = (0..statics.len() as u32).collect();
         if !items.is_empty() {
-            sphere_tree(&mut items, &statics, &mut sphere_nodes);
+            sphere_tree(&mut items, &statics, &mut static_tree);
         }
         let (by_level_mm, mm_start) =
             group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
@@ -333,7 +330,7 @@ impl SelfCollision {
             by_level_mm,
             moving_start,
             mm_start,
-            tree: sphere_nodes,
+            static_tree,
             ms_checked,
             link_names: tree.link_names.clone(),
         }
@@ -376,7 +373,7 @@ impl SelfCollision {
         let (c, r) = (ma.2, ma.1.radius);
         let row = &self.ms_checked[a as usize * self.statics.len()..][..self.statics.len()];
         let mut i = 0;
-        while let Some(n) = self.tree.get(i) {
+        while let Some(n) = self.static_tree.get(i) {
             let rr = r + n.radius;
             if (c - n.center).norm_squared() > rr * rr {
                 i = n.skip as usize;
