@@ -40,25 +40,7 @@ impl BoxTarget {
     /// The box of bin `b` of `grid`, its half-widths times `aim` (< 1 aims inside the bin);
     /// `dir_half` is the direction cell's inscribed radius (rad).
     pub(crate) fn new(grid: &Grid, b: Bin, dir_half: f64, aim: f64) -> BoxTarget {
-        Self::with_rotation(
-            grid,
-            b,
-            grid.orientation_matrix(b.orientation),
-            dir_half,
-            aim,
-        )
-    }
-
-    /// [`Self::new`] given the bin's centre rotation `r` (`grid.orientation_matrix`, e.g. from a
-    /// table).
-    #[inline]
-    pub(crate) fn with_rotation(
-        grid: &Grid,
-        b: Bin,
-        r: Matrix3<f64>,
-        dir_half: f64,
-        aim: f64,
-    ) -> BoxTarget {
+        let r = grid.orientation_matrix(b.orientation);
         let (pos, roll) = grid.half_widths();
         BoxTarget {
             p: grid.voxel_center(b.voxel),

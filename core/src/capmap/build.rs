@@ -290,8 +290,6 @@ struct Ctx<'a> {
     /// Lattice neighbours of each direction, and the direction cells' inscribed radius.
     dir_nbrs: Vec<Vec<u16>>,
     dir_half: f64,
-    /// Centre rotation of every orientation bin (`Grid::orientation_matrix`).
-    rot: Vec<nalgebra::Matrix3<f64>>,
 }
 
 impl Ctx<'_> {
@@ -569,9 +567,7 @@ impl Acc {
                     continue;
                 }
                 self.attempted.push(nb);
-                let nbin = g.bin(nb);
-                let r = ctx.rot[nbin.orientation as usize];
-                let target = BoxTarget::with_rotation(g, nbin, r, ctx.dir_half, fr.aim);
+                let target = BoxTarget::new(g, g.bin(nb), ctx.dir_half, fr.aim);
                 for j in 0..dof {
                     self.q[j] = sd.q[j] as f64;
                 }
@@ -932,9 +928,6 @@ pub fn build(
                 .min(grid.params.directions as usize - 1),
         ),
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
-        rot: (0..grid.orientations() as u32)
-            .map(|o| grid.orientation_matrix(o))
-            .collect(),
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {

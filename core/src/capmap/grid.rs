@@ -115,6 +115,8 @@ pub struct Grid {
     lattice: Arc<DirectionLattice>,
     /// (y_ref, z_ref) per lattice direction.
     refs: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Centre rotation of every orientation bin (see [`Self::orientation_matrix`]).
+    rots: Arc<[Matrix3<f64>]>,
     inv_voxel: f64,
     roll_width: f64,
     inv_roll_width: f64,
@@ -192,13 +194,24 @@ impl Grid {
             )));
         }
         let lattice = Arc::new(DirectionLattice::new(params.directions as usize));
-        let refs = lattice.directions().iter().map(reference).collect();
+        let refs: Vec<_> = lattice.directions().iter().map(reference).collect();
         let roll_width = 2.0 * PI / params.rolls as f64;
+        let rots = (0..params.orientations() as u32)
+            .map(|o| {
+                let (k, r) = (o / params.rolls, o % params.rolls);
+                let d = lattice.direction(k as usize);
+                let (yr, zr) = &refs[k as usize];
+                let (s, c) = (-PI + (r as f64 + 0.5) * roll_width).sin_cos();
+                let y = yr * c + zr * s;
+                Matrix3::from_columns(&[d, y, d.cross(&y)])
+            })
+            .collect();
         Ok(Grid {
             params,
             bbox,
             lattice,
             refs,
+            rots,
             inv_voxel: 1.0 / params.voxel,
             roll_width,
             inv_roll_width: 1.0 / roll_width,
@@ -413,13 +426,9 @@ impl Grid {
     }
 
     /// Rotation of the centre of orientation bin `o`.
+    #[inline]
     pub fn orientation_matrix(&self, o: u32) -> Matrix3<f64> {
-        let (k, r) = self.split(o);
-        let d = self.lattice.direction(k as usize);
-        let (yr, zr) = &self.refs[k as usize];
-        let (s, c) = self.roll_center(r).sin_cos();
-        let y = yr * c + zr * s;
-        Matrix3::from_columns(&[d, y, d.cross(&y)])
+        self.rots[o as usize]
     }
 
     /// Centre pose (base_from_ee) of a bin: the inverse of D up to the half-widths.

@@ -453,8 +453,6 @@ impl SelfCollision {
             let mv = &self.moving[m as usize];
             cs.centers[m as usize] = f.p + f.r * mv.center;
             cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
-        }
-        for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
             if self.against_statics(fk, cs, m).is_some() {
                 return true;
             }
@@ -485,38 +483,17 @@ impl SelfCollision {
             cs.centers.push(f.p + f.r * m.center);
             cs.ends.push(m.ends.map(|e| f.p + f.r * e));
         }
-        self.first_pair(fk, cs, true)
-    }
-
-    /// The pair loop of [`Self::first_collision`] over current `cs` centres and ends: the static
-    /// body through the sphere tree; without `capsules`, every pair in turn with the sphere test
-    /// then parry alone (the reference the tree and the capsule test must match).
-    fn first_pair(
-        &self,
-        fk: &ArmScratch,
-        cs: &CollisionScratch,
-        capsules: bool,
-    ) -> Option<(usize, usize)> {
-        if capsules {
-            for a in 0..self.moving.len() as u32 {
-                if let Some(b) = self.against_statics(fk, cs, a) {
-                    let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-                    return Some((m.link, s.link));
-                }
-            }
-        } else {
-            for &(a, b) in &self.pairs_ms {
-                if self.hit(self.moving_side(fk, cs, a), self.static_side(b), false) {
-                    let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
-                    return Some((m.link, s.link));
-                }
+        for a in 0..self.moving.len() as u32 {
+            if let Some(b) = self.against_statics(fk, cs, a) {
+                let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
+                return Some((m.link, s.link));
             }
         }
         for &(a, b) in &self.pairs_mm {
             if self.hit(
                 self.moving_side(fk, cs, a),
                 self.moving_side(fk, cs, b),
-                capsules,
+                true,
             ) {
                 let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
                 return Some((ma.link, mb.link));
@@ -611,11 +588,15 @@ mod tests {
                         .collect();
                     fk_all(arm, &mut s, &q);
                     let fast = coll.first_collision(&s, &mut cs);
-                    let reference = coll.first_pair(&s, &cs, false);
-                    assert_eq!(fast.is_some(), reference.is_some(), "{name} {side} q={q:?}");
+                    let reference = all_colliding(&coll, &s, &cs);
+                    assert_eq!(
+                        fast.is_some(),
+                        !reference.is_empty(),
+                        "{name} {side} q={q:?}"
+                    );
                     if let Some(p) = fast {
                         assert!(
-                            all_colliding(&coll, &s, &cs).contains(&p),
+                            reference.contains(&p),
                             "{name} {side}: {p:?} is not a colliding pair, q={q:?}"
                         );
                     }
