@@ -95,13 +95,10 @@ fn mirrored_left_map_agrees_with_a_right_map() {
         .reachable_bins()
         .map(|(c, _)| c)
         .collect();
-    let direct: HashSet<_> = right
-        .reachable_bins()
-        .map(|(b, _)| right.bin_coords(b))
-        .collect();
     let coords = |m: &CapabilityMap| -> HashSet<_> {
         m.reachable_bins().map(|(b, _)| m.bin_coords(b)).collect()
     };
+    let direct = coords(&right);
     let agree = jaccard(&mirrored, &direct);
     let noise = jaccard(&coords(&left), &coords(&left2));
     eprintln!(
