@@ -118,7 +118,7 @@ pub struct Frontier {
     pub iterations: u32,
     /// Aim: the step targets this fraction of the neighbour bin's half-widths (< 1: inside it).
     pub aim: f64,
-    /// Lattice neighbours of a direction tried as neighbour bins.
+    /// Lattice neighbours of a direction tried as neighbour bins (at most 16).
     pub direction_neighbours: usize,
     /// Seeds per round: new bins found in a round seed the rounds after it.
     pub round_seeds: usize,
@@ -201,6 +201,8 @@ const MAX_TRIES: u8 = 32;
 /// A completion attempt takes another step only when the last one cut the residual's norm to
 /// less than this fraction.
 const CONTINUE_RATIO: f64 = 0.5;
+/// Lattice neighbours of a direction the completion tries at most.
+const MAX_DIR_NBRS: usize = 16;
 /// Frontier seeds per work unit.
 const SEED_CHUNK: usize = 256;
 /// Sample ids of frontier samples (for the representative keys) have this bit set.
@@ -290,6 +292,9 @@ struct Ctx<'a> {
     /// Lattice neighbours of each direction, and the direction cells' inscribed radius.
     dir_nbrs: Vec<Vec<u16>>,
     dir_half: f64,
+    /// `nbr_roll[o * D + j]`: the roll bin, about the `j`-th neighbour direction of orientation
+    /// bin `o`'s direction, of `o`'s centre rotation (D = neighbours per direction).
+    nbr_roll: Vec<u16>,
 }
 
 impl Ctx<'_> {
@@ -302,6 +307,57 @@ impl Ctx<'_> {
     fn tried_out(&self, bin: usize) -> bool {
         self.tries[bin].load(Ordering::Relaxed) >= MAX_TRIES
     }
+
+    /// Prefetch what [`Self::was_reached`] and [`Self::tried_out`] read for `bin`.
+    #[inline]
+    fn prefetch(&self, bin: usize) {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: prefetch is a hint; the addresses are in bounds.
+        unsafe {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            _mm_prefetch::<_MM_HINT_T0>(self.reached.as_ptr().add(bin / 64) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(self.tries.as_ptr().add(bin) as *const i8);
+        }
+    }
+}
+
+/// For every orientation bin `o` and neighbour `j` of its direction (in `dir_nbrs`), the roll bin
+/// of `o`'s centre rotation about that neighbour direction.
+fn neighbour_rolls(g: &Grid, dir_nbrs: &[Vec<u16>]) -> Vec<u16> {
+    let nd = dir_nbrs.first().map_or(0, Vec::len);
+    let mut out = Vec::with_capacity(g.orientations() * nd);
+    for o in 0..g.orientations() as u32 {
+        let r = g.orientation_matrix(o);
+        let (x, y) = (r.column(0).into(), r.column(1).into());
+        let (k, _) = g.split(o);
+        debug_assert_eq!(dir_nbrs[k as usize].len(), nd);
+        for &k2 in &dir_nbrs[k as usize] {
+            out.push(g.roll_bin_of(k2 as usize, &x, &y) as u16);
+        }
+    }
+    out
+}
+
+/// The bins of the (up to six) face-adjacent voxels of `b` at its orientation.
+#[inline]
+fn voxel_neighbours(g: &Grid, b: Bin) -> ([u64; 6], usize) {
+    let mut out = [0u64; 6];
+    let mut m = 0;
+    let c = g.voxel_coords(b.voxel);
+    for a in 0..3 {
+        for s in [-1, 1] {
+            let mut cc = c;
+            cc[a] += s;
+            if let Some(v) = g.voxel_number(cc) {
+                out[m] = g.index(Bin {
+                    voxel: v,
+                    orientation: b.orientation,
+                });
+                m += 1;
+            }
+        }
+    }
+    (out, m)
 }
 
 /// Per-thread accumulator over the build box.
@@ -503,7 +559,7 @@ impl Acc {
         let g = ctx.grid;
         let dof = arm.dof();
         let rolls = g.params.rolls;
-        let mut nbrs = [0u64; 6 + 16 * 3 + 2];
+        let mut nbrs = [0u64; 6 + MAX_DIR_NBRS * 3 + 2];
         self.unit_hits.clear();
         for (i, sd) in seeds.iter().enumerate() {
             let id0 = (first + i as u64) * 64 * fr.iterations as u64;
@@ -511,29 +567,23 @@ impl Acc {
             for j in 0..dof {
                 self.q[j] = sd.q[j] as f64;
             }
-            let f0 = fk_all(arm, &mut self.fk0, &self.q);
-            // Neighbour bins.
-            let mut m = 0;
-            let c = g.voxel_coords(b.voxel);
-            for a in 0..3 {
-                for s in [-1, 1] {
-                    let mut cc = c;
-                    cc[a] += s;
-                    if let Some(v) = g.voxel_number(cc) {
-                        nbrs[m] = g.index(Bin {
-                            voxel: v,
-                            orientation: b.orientation,
-                        });
-                        m += 1;
-                    }
+            // The next seed's neighbour voxels are far apart in the bitset and the tries: fetch
+            // their words while this seed is worked on.
+            if let Some(next) = seeds.get(i + 1) {
+                let (vn, mn) = voxel_neighbours(g, g.bin(next.bin));
+                for &nb in &vn[..mn] {
+                    ctx.prefetch(nb as usize);
                 }
             }
+            // Neighbour bins.
+            let (vn, mut m) = voxel_neighbours(g, b);
+            nbrs[..m].copy_from_slice(&vn[..m]);
             let (k, r) = g.split(b.orientation);
-            let x: nalgebra::Vector3<f64> = f0.r.column(0).into();
-            let y: nalgebra::Vector3<f64> = f0.r.column(1).into();
-            for &k2 in ctx.dir_nbrs[k as usize].iter().take(16) {
-                // The seed's roll seen from the neighbour direction, and the rolls beside it.
-                let r2 = g.roll_bin_of(k2 as usize, &x, &y);
+            let nd = ctx.dir_nbrs[k as usize].len();
+            for (jn, &k2) in ctx.dir_nbrs[k as usize].iter().enumerate() {
+                // The bin centre's roll seen from the neighbour direction (tabled), and the rolls
+                // beside it.
+                let r2 = ctx.nbr_roll[b.orientation as usize * nd + jn] as u32;
                 let around = if rolls > 2 {
                     [0, 1, rolls - 1]
                 } else {
@@ -559,7 +609,9 @@ impl Acc {
                     m += 1;
                 }
             }
-            let (mut factored, mut seed_ok) = (false, false);
+            // The seed's FK (and factor) only once a neighbour is to be attempted: a fifth of the
+            // seeds have none left.
+            let (mut factored, mut seed_ok, mut f0) = (false, false, None);
             for (t, &nb) in nbrs[..m].iter().enumerate() {
                 let nbi = nb as usize;
                 // (Not this thread's own counts: which thread runs which seed must not matter.)
@@ -571,7 +623,8 @@ impl Acc {
                 for j in 0..dof {
                     self.q[j] = sd.q[j] as f64;
                 }
-                let mut e = target.residual(&f0);
+                let f0 = f0.get_or_insert_with(|| fk_all(arm, &mut self.fk0, &self.q));
+                let mut e = target.residual(f0);
                 for it in 0..fr.iterations {
                     let ok = if it == 0 {
                         // The seed's factor serves every neighbour's first step.
@@ -606,7 +659,7 @@ impl Acc {
                         self.record_in(ctx, &f, id, hb);
                         self.unit_hits.insert(hit);
                     }
-                    if hit == nb {
+                    if hit == nb || it + 1 == fr.iterations {
                         break;
                     }
                     // Another step only while the residual shrinks fast: of H1-2's attempts whose
@@ -909,7 +962,7 @@ pub fn build(
     let reached: HugeArray<AtomicU64> =
         HugeArray::zeroed(with_frontier * grid.bin_count().div_ceil(64) as usize);
     let tries: HugeArray<AtomicU8> = HugeArray::zeroed(with_frontier * grid.bin_count() as usize);
-    let ctx = Ctx {
+    let mut ctx = Ctx {
         arm,
         coll: &coll,
         grid: &grid,
@@ -925,10 +978,13 @@ pub fn build(
             opts.frontier
                 .as_ref()
                 .map_or(0, |f| f.direction_neighbours)
+                .min(MAX_DIR_NBRS)
                 .min(grid.params.directions as usize - 1),
         ),
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
+        nbr_roll: Vec::new(),
     };
+    ctx.nbr_roll = neighbour_rolls(&grid, &ctx.dir_nbrs);
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
         Sampler::Stratified => (pass, 1u64, opts.samples.map(|s| s.div_ceil(pass).max(1))),

@@ -139,7 +139,7 @@ pub(crate) fn fast_floor(x: f64) -> f64 {
 
 /// atan2 within 2e-6 rad (an 11th-degree odd minimax polynomial on [0, 1] and octant reduction).
 #[inline]
-fn fast_atan2(y: f64, x: f64) -> f64 {
+pub(crate) fn fast_atan2(y: f64, x: f64) -> f64 {
     let (ax, ay) = (x.abs(), y.abs());
     let (lo, hi) = if ax < ay { (ax, ay) } else { (ay, ax) };
     if hi == 0.0 {
