@@ -851,16 +851,51 @@ fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
 }
 
 /// The bins the accumulators found new in the round, each with its sample of least key, in bin
-/// order (empties the accumulators' lists).
-fn take_new_bins(accs: &mut [Acc]) -> Vec<(u64, [f64; MAX_DOF])> {
-    let mut all: Vec<(u64, NewBin)> = accs.iter_mut().flat_map(|a| a.new_bins.drain()).collect();
-    all.sort_unstable_by(|a, b| {
+/// order, as seeds (empties the accumulators' lists). Each thread sorts its own list, then the
+/// sorted lists are merged.
+fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
+    use rayon::prelude::*;
+    let order = |a: &(u64, NewBin), b: &(u64, NewBin)| {
         a.0.cmp(&b.0).then_with(|| {
             (a.1.key, a.1.q.map(f64::to_bits)).cmp(&(b.1.key, b.1.q.map(f64::to_bits)))
         })
-    });
+    };
+    let mut lists: Vec<Vec<(u64, NewBin)>> = accs
+        .par_iter_mut()
+        .map(|a| {
+            let mut v: Vec<(u64, NewBin)> = a.new_bins.drain().collect();
+            v.sort_unstable_by(order);
+            v
+        })
+        .collect();
+    // Merge pairwise (a handful of lists: one per thread).
+    while lists.len() > 1 {
+        let b = lists.pop().unwrap_or_default();
+        let a = lists.pop().unwrap_or_default();
+        let mut m = Vec::with_capacity(a.len() + b.len());
+        let (mut i, mut j) = (0, 0);
+        while i < a.len() && j < b.len() {
+            if order(&a[i], &b[j]).is_le() {
+                m.push(a[i]);
+                i += 1;
+            } else {
+                m.push(b[j]);
+                j += 1;
+            }
+        }
+        m.extend_from_slice(&a[i..]);
+        m.extend_from_slice(&b[j..]);
+        lists.insert(0, m);
+    }
+    let mut all = lists.pop().unwrap_or_default();
+    // Sorted, so the first entry of a bin is its sample of least key.
     all.dedup_by_key(|e| e.0);
-    all.into_iter().map(|(b, n)| (b, n.q)).collect()
+    all.into_iter()
+        .map(|(bin, n)| Seed {
+            bin,
+            q: n.q.map(|v| v as f32),
+        })
+        .collect()
 }
 
 /// Points per joint of a stratified pass of about `target` samples (in proportion to the ranges).
@@ -1043,10 +1078,7 @@ pub fn build(
         if let Some(fr) = &opts.frontier {
             mark_reached(&accs, &reached);
             // Seeds in bin order (fixed by the bins alone, and local in memory).
-            queue.extend(take_new_bins(&mut accs).into_iter().map(|(bin, q)| Seed {
-                bin,
-                q: q.map(|v| v as f32),
-            }));
+            queue.extend(take_new_bins(&mut accs));
             if at * unit_samples >= fr.after {
                 frontier_from.get_or_insert(done.load(Ordering::Relaxed));
                 // Complete: rounds of IK steps from the seeds until no new bin turns up.
@@ -1078,12 +1110,10 @@ pub fn build(
                         }
                         a.attempted.clear();
                     }
-                    for (bin, q) in take_new_bins(&mut accs) {
-                        reached[bin as usize / 64].fetch_or(1 << (bin % 64), Ordering::Relaxed);
-                        queue.push_back(Seed {
-                            bin,
-                            q: q.map(|v| v as f32),
-                        });
+                    for sd in take_new_bins(&mut accs) {
+                        reached[sd.bin as usize / 64]
+                            .fetch_or(1 << (sd.bin % 64), Ordering::Relaxed);
+                        queue.push_back(sd);
                     }
                 }
                 for t in tries.iter() {
