@@ -379,9 +379,10 @@ impl Grid {
         let d = self.lattice.direction(k);
         let c = x.dot(&d);
         let yt = if c > -1.0 + 1e-9 {
-            // Minimal rotation taking x onto d, applied to y (Rodrigues with w = x × d, |w| = sin).
+            // Minimal rotation taking x onto d, applied to y (Rodrigues with w = x × d, |w| = sin),
+            // times 1 + c > 0 (the arctangent does not see a positive scale; no division).
             let w = x.cross(&d);
-            y * c + w.cross(y) + w * (w.dot(y) / (1.0 + c))
+            (y * c + w.cross(y)) * (1.0 + c) + w * w.dot(y)
         } else {
             y - d * y.dot(&d)
         };
