@@ -24,8 +24,8 @@
 //! falls off slowly with the sample count. So after each uniform stage (from `Frontier::after`
 //! samples on) the build completes the map around what it found: every bin first reached in a
 //! round gives a seed (its sample of least key); for each seed, every neighbour bin (the six
-//! face-adjacent voxels; the nearest lattice directions at the seed's roll and the rolls beside
-//! it; the two adjacent rolls) that is not reached gets a few damped least-squares steps from the
+//! face-adjacent voxels; the nearest lattice directions at the seed bin's roll (its centre's, as
+//! seen about each: tabled) and the rolls beside it; the two adjacent rolls) that is not reached gets a few damped least-squares steps from the
 //! seed's configuration into the neighbour's box (`boxik`). Each iterate is a configuration: FK,
 //! self-collision and D like a uniform sample, recorded when it lands collision-free in an
 //! unreached bin, and seeding the next round. Rounds run until no new bin turns up (a flood fill
@@ -549,9 +549,9 @@ impl Acc {
     }
 
     /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
-    /// the nearest lattice directions at the seed's roll, the two adjacent rolls) that was not
-    /// reached before the round gets `iterations` damped least-squares steps from the seed's
-    /// configuration towards the neighbour's box. Every iterate is a configuration: FK'd and
+    /// the nearest lattice directions at the seed bin's roll and beside it, the two adjacent rolls)
+    /// that was not reached before the round gets `iterations` damped least-squares steps from the
+    /// seed's configuration towards the neighbour's box. Every iterate is a configuration: FK'd and
     /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
     /// reached before the round.
     fn frontier_unit(&mut self, ctx: &Ctx, fr: &Frontier, seeds: &[Seed], first: u64) {
