@@ -19,20 +19,21 @@
 //! queued in an order that depends only on the bin) is order-independent.
 //!
 //! Completion ([`Frontier`], on by default): uniform sampling finds the bulk of the reachable bins
-//! quickly, but bins whose preimage in joint space is tiny (workspace boundary, orientations reached
-//! only near joint limits, bins a 4-DoF arm's 4-D pose set only clips) are found at a rate that
-//! falls off slowly with the sample count. So after each uniform stage (from `Frontier::after`
-//! samples on) the build completes the map around what it found: every bin first reached in a
-//! round gives a seed (its sample of least key); for each seed, every neighbour bin (the six
-//! face-adjacent voxels; the nearest lattice directions at the seed bin's roll (its centre's, as
-//! seen about each: tabled) and the rolls beside it; the two adjacent rolls) that is not reached gets a few damped least-squares steps from the
-//! seed's configuration into the neighbour's box (`boxik`). Each iterate is a configuration: FK,
-//! self-collision and D like a uniform sample, recorded when it lands collision-free in an
-//! unreached bin, and seeding the next round. Rounds run until no new bin turns up (a flood fill
-//! of bin space through joint space); an unreached bin gets at most 32 attempts per stage (few
-//! reachable bins need more than two, but a cap of two left 2–5 % of them to the next stage).
-//! Completion configurations are not uniform, so they mark their bin and voxel reached (count at
-//! least 1) without adding to the counts, which stay counts of uniform samples.
+//! quickly, but bins whose preimage in joint space is tiny (workspace boundary, orientations
+//! reached only near joint limits, bins a 4-DoF arm's 4-D pose set only clips) are found at a rate
+//! that falls off slowly with the sample count. So after each uniform stage (from `Frontier::after`
+//! samples on) the build completes the map around what it found: every bin first reached in a round
+//! gives a seed (its sample of least key); for each seed, every neighbour bin (the six
+//! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
+//! seen about each, tabled — and the rolls beside it; the two adjacent rolls) that is not reached
+//! gets a few damped least-squares steps from the seed's configuration into the neighbour's box
+//! (`boxik`). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
+//! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
+//! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
+//! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
+//! 2–5 % of them to the next stage). Completion configurations are not uniform, so they mark their
+//! bin and voxel reached (count at least 1) without adding to the counts, which stay counts of
+//! uniform samples.
 //!
 //! Convergence: the reachable-bin count is taken at checkpoints that (at least) double the total
 //! count of configurations evaluated (uniform samples and completion iterates alike: each stage
