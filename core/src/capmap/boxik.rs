@@ -123,7 +123,7 @@ pub(crate) fn log_map(m: &Matrix3<f64>) -> Vector3<f64> {
 /// The Cholesky factor of the damped normal matrix JᵀWJ + λ(I + diag) at one configuration, for
 /// steps towards several targets from it (their orientation weight must be the same). Arms of 4
 /// to 7 joints take a path with the size known at compile time (loops unrolled, no index checks);
-/// both paths do the same arithmetic in the same order.
+/// the generic path does the same arithmetic in the same order.
 #[derive(Clone)]
 pub(crate) struct Normal {
     l: [[f64; MAX_DOF]; MAX_DOF],
