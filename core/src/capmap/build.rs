@@ -562,22 +562,25 @@ impl Acc {
         let rolls = g.params.rolls;
         let mut nbrs = [0u64; 6 + MAX_DIR_NBRS * 3 + 2];
         self.unit_hits.clear();
+        // The next seed's neighbour voxels (found one seed ahead) are far apart in the bitset and
+        // the tries: their words are fetched while the seed before is worked on.
+        let mut ahead = seeds.first().map(|sd| voxel_neighbours(g, g.bin(sd.bin)));
         for (i, sd) in seeds.iter().enumerate() {
             let id0 = (first + i as u64) * 64 * fr.iterations as u64;
             let b = g.bin(sd.bin);
             for j in 0..dof {
                 self.q[j] = sd.q[j] as f64;
             }
-            // The next seed's neighbour voxels are far apart in the bitset and the tries: fetch
-            // their words while this seed is worked on.
-            if let Some(next) = seeds.get(i + 1) {
-                let (vn, mn) = voxel_neighbours(g, g.bin(next.bin));
-                for &nb in &vn[..mn] {
+            let (vn, mut m) = ahead.unwrap_or_else(|| voxel_neighbours(g, b));
+            ahead = seeds
+                .get(i + 1)
+                .map(|next| voxel_neighbours(g, g.bin(next.bin)));
+            if let Some((vn1, m1)) = &ahead {
+                for &nb in &vn1[..*m1] {
                     ctx.prefetch(nb as usize);
                 }
             }
             // Neighbour bins.
-            let (vn, mut m) = voxel_neighbours(g, b);
             nbrs[..m].copy_from_slice(&vn[..m]);
             let (k, r) = g.split(b.orientation);
             let nd = ctx.dir_nbrs[k as usize].len();
