@@ -243,7 +243,12 @@ struct Seed {
 
 /// Whether sample (ka, qa) precedes (kb, qb): by key, ties by the configuration's bits.
 fn precedes(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> bool {
-    (ka, qa.map(f64::to_bits)) < (kb, qb.map(f64::to_bits))
+    sample_order(ka, qa, kb, qb).is_lt()
+}
+
+/// The order of [`precedes`].
+fn sample_order(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> std::cmp::Ordering {
+    (ka, qa.map(f64::to_bits)).cmp(&(kb, qb.map(f64::to_bits)))
 }
 /// Samples counted at once (see [`Acc::flush`]).
 const BATCH: usize = 64;
@@ -859,39 +864,15 @@ fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
 /// sorted lists are merged.
 fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
     use rayon::prelude::*;
-    let order = |a: &(u64, NewBin), b: &(u64, NewBin)| {
-        a.0.cmp(&b.0).then_with(|| {
-            (a.1.key, a.1.q.map(f64::to_bits)).cmp(&(b.1.key, b.1.q.map(f64::to_bits)))
-        })
-    };
-    let mut lists: Vec<Vec<(u64, NewBin)>> = accs
+    let lists: Vec<Vec<(u64, NewBin)>> = accs
         .par_iter_mut()
         .map(|a| {
             let mut v: Vec<(u64, NewBin)> = a.new_bins.drain().collect();
-            v.sort_unstable_by(order);
+            v.sort_unstable_by(new_bin_order);
             v
         })
         .collect();
-    // Merge pairwise (a handful of lists: one per thread).
-    while lists.len() > 1 {
-        let b = lists.pop().unwrap_or_default();
-        let a = lists.pop().unwrap_or_default();
-        let mut m = Vec::with_capacity(a.len() + b.len());
-        let (mut i, mut j) = (0, 0);
-        while i < a.len() && j < b.len() {
-            if order(&a[i], &b[j]).is_le() {
-                m.push(a[i]);
-                i += 1;
-            } else {
-                m.push(b[j]);
-                j += 1;
-            }
-        }
-        m.extend_from_slice(&a[i..]);
-        m.extend_from_slice(&b[j..]);
-        lists.insert(0, m);
-    }
-    let mut all = lists.pop().unwrap_or_default();
+    let mut all = lists.into_iter().reduce(merge_sorted).unwrap_or_default();
     // Sorted, so the first entry of a bin is its sample of least key.
     all.dedup_by_key(|e| e.0);
     all.into_iter()
@@ -900,6 +881,30 @@ fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
             q: n.q.map(|v| v as f32),
         })
         .collect()
+}
+
+/// New-bin entries by bin, then by sample ([`sample_order`]).
+fn new_bin_order(a: &(u64, NewBin), b: &(u64, NewBin)) -> std::cmp::Ordering {
+    a.0.cmp(&b.0)
+        .then_with(|| sample_order(a.1.key, &a.1.q, b.1.key, &b.1.q))
+}
+
+/// The merge of two lists sorted by [`new_bin_order`].
+fn merge_sorted(a: Vec<(u64, NewBin)>, b: Vec<(u64, NewBin)>) -> Vec<(u64, NewBin)> {
+    let mut m = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        if new_bin_order(&a[i], &b[j]).is_le() {
+            m.push(a[i]);
+            i += 1;
+        } else {
+            m.push(b[j]);
+            j += 1;
+        }
+    }
+    m.extend_from_slice(&a[i..]);
+    m.extend_from_slice(&b[j..]);
+    m
 }
 
 /// Points per joint of a stratified pass of about `target` samples (in proportion to the ranges).
@@ -1001,7 +1006,16 @@ pub fn build(
     let reached: HugeArray<AtomicU64> =
         HugeArray::zeroed(with_frontier * grid.bin_count().div_ceil(64) as usize);
     let tries: HugeArray<AtomicU8> = HugeArray::zeroed(with_frontier * grid.bin_count() as usize);
-    let mut ctx = Ctx {
+    let dir_nbrs = super::boxik::direction_neighbours(
+        grid.lattice().directions(),
+        opts.frontier
+            .as_ref()
+            .map_or(0, |f| f.direction_neighbours)
+            .min(MAX_DIR_NBRS)
+            .min(grid.params.directions as usize - 1),
+    );
+    let nbr_roll = neighbour_rolls(&grid, &dir_nbrs);
+    let ctx = Ctx {
         arm,
         coll: &coll,
         grid: &grid,
@@ -1012,18 +1026,10 @@ pub fn build(
         subtree,
         reached: &reached,
         tries: &tries,
-        dir_nbrs: super::boxik::direction_neighbours(
-            grid.lattice().directions(),
-            opts.frontier
-                .as_ref()
-                .map_or(0, |f| f.direction_neighbours)
-                .min(MAX_DIR_NBRS)
-                .min(grid.params.directions as usize - 1),
-        ),
+        dir_nbrs,
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
-        nbr_roll: Vec::new(),
+        nbr_roll,
     };
-    ctx.nbr_roll = neighbour_rolls(&grid, &ctx.dir_nbrs);
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
         Sampler::Stratified => (pass, 1u64, opts.samples.map(|s| s.div_ceil(pass).max(1))),
