@@ -26,8 +26,8 @@
 //! gives a seed (its sample of least key); for each seed, every neighbour bin (the six
 //! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
 //! seen about each, tabled — and the rolls beside it; the two adjacent rolls) that is not reached
-//! gets a few damped least-squares steps from the seed's configuration into the neighbour's box
-//! (`boxik`). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
+//! gets damped least-squares steps from the seed's configuration into the neighbour's box
+//! (`boxik`; up to six, each only while the last halved the residual). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
 //! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
 //! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
@@ -115,7 +115,8 @@ pub struct Frontier {
     /// Samples of the initial sampler before the phase starts (it starts at the first checkpoint
     /// at or after this count).
     pub after: u64,
-    /// Damped least-squares steps towards each unreached neighbour bin of a seed.
+    /// Damped least-squares steps towards each unreached neighbour bin of a seed, at most (a step
+    /// follows only while the last one halved the residual).
     pub iterations: u32,
     /// Aim: the step targets this fraction of the neighbour bin's half-widths (< 1: inside it).
     pub aim: f64,
@@ -129,7 +130,7 @@ impl Default for Frontier {
     fn default() -> Self {
         Frontier {
             after: 1 << 22,
-            iterations: 2,
+            iterations: 6,
             aim: 0.95,
             direction_neighbours: 6,
             round_seeds: 1 << 12,
