@@ -196,7 +196,7 @@ fn cache_builds_once_and_refuses_a_damaged_file() {
         } => path,
         other => panic!("expected a build, got {other:?}"),
     };
-    assert_eq!(path, cache_path(dir.path(), &robot, Side::Left, &o.grid));
+    assert_eq!(path, cache_path(dir.path(), &robot, Side::Left, &o));
     assert!(path.to_string_lossy().contains(&robot.model_hash[..16]));
     let (m2, out2) = load_or_build(dir.path(), &robot, Side::Left, &o, &|_| {
         panic!("must not rebuild")
@@ -204,9 +204,44 @@ fn cache_builds_once_and_refuses_a_damaged_file() {
     .unwrap();
     assert!(matches!(out2, CacheOutcome::Loaded(_)));
     assert_eq!(m1.payload(), m2.payload());
-    // Another model gets its own file.
+    // Another model gets its own file, and so do other build settings (but not another memory
+    // limit, which does not change the map).
     let other = toy_robot("other");
-    assert_ne!(cache_path(dir.path(), &other, Side::Left, &o.grid), path);
+    assert_ne!(cache_path(dir.path(), &other, Side::Left, &o), path);
+    let mut settings = vec![
+        BuildOptions {
+            seed: o.seed + 1,
+            ..o.clone()
+        },
+        BuildOptions {
+            samples: o.samples.map(|n| n + 1),
+            ..o.clone()
+        },
+        BuildOptions {
+            frontier: None,
+            ..o.clone()
+        },
+    ];
+    if let Some(fr) = &o.frontier {
+        settings.push(BuildOptions {
+            frontier: Some(Frontier {
+                iterations: fr.iterations + 1,
+                ..fr.clone()
+            }),
+            ..o.clone()
+        });
+    }
+    for s in &settings {
+        assert_ne!(cache_path(dir.path(), &robot, Side::Left, s), path, "{s:?}");
+    }
+    let more_memory = BuildOptions {
+        max_memory: o.max_memory * 2,
+        ..o.clone()
+    };
+    assert_eq!(
+        cache_path(dir.path(), &robot, Side::Left, &more_memory),
+        path
+    );
     // A damaged cached file is refused (with the reason) and rebuilt, never used.
     let mut bytes = std::fs::read(&path).unwrap();
     let n = bytes.len();

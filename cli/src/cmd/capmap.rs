@@ -260,7 +260,7 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
     let path = a
         .out
         .clone()
-        .unwrap_or_else(|| cache_path(&cache_dir(), &robot, side, &opts.grid));
+        .unwrap_or_else(|| cache_path(&cache_dir(), &robot, side, &opts));
     if !a.json {
         eprintln!(
             "building the {side} arm map of {} ({} DoF) at {} -> {}",

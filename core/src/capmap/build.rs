@@ -154,6 +154,31 @@ impl Default for BuildOptions {
     }
 }
 
+/// Revision of the build algorithm: raised whenever a change makes the same options build a
+/// different map, so that maps cached by earlier revisions are not taken for this one's.
+pub const BUILD_REVISION: u32 = 1;
+
+impl BuildOptions {
+    /// A short hash of everything that decides which map these options build (all but the grid,
+    /// which names the cache file on its own, and the memory limit), with [`BUILD_REVISION`].
+    pub fn settings_key(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let text = serde_json::json!({
+            "revision": BUILD_REVISION,
+            "sampler": self.sampler,
+            "seed": self.seed,
+            "samples": self.samples,
+            "growth_threshold": self.growth_threshold,
+            "first_checkpoint": self.first_checkpoint,
+            "max_samples": self.max_samples,
+            "frontier": self.frontier,
+        })
+        .to_string();
+        let h = Sha256::digest(text.as_bytes());
+        h[..4].iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
 /// Progress of a build, reported from worker threads.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BuildEvent {

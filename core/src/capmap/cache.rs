@@ -1,11 +1,12 @@
 //! Where built maps are kept: `$TROCAR_CACHE_DIR`, else the user's cache directory
 //! (`$XDG_CACHE_HOME/trocar`, usually `~/.cache/trocar`), under `capmaps/`, one file per
-//! robot model hash × arm × grid × format version, so each map is built once.
+//! robot model hash × arm × grid × build settings × format version, so each map is built once
+//! and a map built with other settings (or by an earlier build algorithm) is never taken for it.
 
 use super::build::{build, BuildEvent, BuildOptions};
 use super::file::{self, Expect, FORMAT_VERSION};
 use super::map::CapabilityMap;
-use super::{CapmapError, GridParams};
+use super::CapmapError;
 use crate::robot::{Robot, Side};
 use std::path::{Path, PathBuf};
 
@@ -22,14 +23,16 @@ pub fn cache_dir() -> PathBuf {
         .join("trocar")
 }
 
-/// Cache file of a map: keyed by robot name, model hash, arm, grid and format version.
-pub fn cache_path(dir: &Path, robot: &Robot, side: Side, grid: &GridParams) -> PathBuf {
+/// Cache file of a map: keyed by robot name, model hash, arm, grid, build settings
+/// ([`BuildOptions::settings_key`]) and format version.
+pub fn cache_path(dir: &Path, robot: &Robot, side: Side, opts: &BuildOptions) -> PathBuf {
     dir.join("capmaps").join(format!(
-        "{}-{}-{}-{}-f{}.capmap",
+        "{}-{}-{}-{}-s{}-f{}.capmap",
         robot.name(),
         &robot.model_hash[..16.min(robot.model_hash.len())],
         side,
-        grid.key(),
+        opts.grid.key(),
+        opts.settings_key(),
         FORMAT_VERSION
     ))
 }
@@ -54,7 +57,7 @@ pub fn load_or_build(
     opts: &BuildOptions,
     progress: &(dyn Fn(BuildEvent) + Sync),
 ) -> Result<(CapabilityMap, CacheOutcome), CapmapError> {
-    let path = cache_path(dir, robot, side, &opts.grid);
+    let path = cache_path(dir, robot, side, opts);
     let want = Expect {
         robot: robot.name(),
         model_hash: &robot.model_hash,
