@@ -27,8 +27,9 @@
 //! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
 //! seen about each, tabled — and the rolls beside it; the two adjacent rolls) that is not reached
 //! gets damped least-squares steps from the seed's configuration into the neighbour's box
-//! (`boxik`; up to six, each only while the last halved the residual). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
-//! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
+//! (`boxik`; up to six, each only while the last halved the residual). Each iterate is a
+//! configuration: FK, self-collision and D like a uniform sample, recorded when it lands
+//! collision-free in an unreached bin, and seeding the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
 //! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
 //! 2–5 % of them to the next stage). Completion configurations are not uniform, so they mark their
@@ -174,8 +175,8 @@ impl BuildOptions {
             "frontier": self.frontier,
         })
         .to_string();
-        let h = Sha256::digest(text.as_bytes());
-        h[..4].iter().map(|b| format!("{b:02x}")).collect()
+        // (Hex like the model hash's, cut to 8 digits.)
+        format!("{:x}", Sha256::digest(text.as_bytes()))[..8].to_string()
     }
 }
 
