@@ -100,9 +100,9 @@ def wait_ready(node, executor, timeout: float = 60.0) -> None:
         want_services.add("/placement/plan_placement/_action/send_goal")
 
     def ready():
-        names = {n for n, _ in node.get_node_names_and_namespaces()}
+        names = set(node.get_node_names_and_namespaces())
         services = {s for s, _ in node.get_service_names_and_types()}
-        return set(NODES) <= names and want_services <= services
+        return all((n, "/") in names for n in NODES) and want_services <= services
 
     assert spin_until(executor, ready, timeout), (
         f"suite not ready: nodes {node.get_node_names_and_namespaces()}, "

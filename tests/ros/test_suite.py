@@ -107,6 +107,56 @@ def matrix_to_quat(r):
 # ------------------------------------------------------------------------------------------ graph
 
 
+PARAMETER_SERVICES = (
+    "describe_parameters", "get_parameter_types", "get_parameters", "list_parameters",
+    "set_parameters", "set_parameters_atomically",
+)
+
+
+def graph_gaps(node, ns: str) -> list[str]:
+    """What rclpy's graph still lacks of the suite in namespace `ns`: node names (from each node's
+    `ros_discovery_info`), and the request reader and reply writer of every service."""
+    gaps = []
+    names = set(node.get_node_names_and_namespaces())
+    gaps += [f"node {ns}/{n}" for n in NODES if (n, ns) not in names]
+    services = {n: [f"{n}/{p}" for p in PARAMETER_SERVICES] for n in NODES}
+    services["capmap_server"].append("capmap_server/query_reachability")
+    services["port_planner"].append("port_planner/plan_tool_base")
+    if "placement" in NODES:
+        services["placement"].append("placement/plan_placement/_action/send_goal")
+    for srvs in services.values():
+        for srv in srvs:
+            if not node.get_subscriptions_info_by_topic(f"rq{ns}/{srv}Request", no_mangle=True):
+                gaps.append(f"request reader rq{ns}/{srv}Request")
+            if not node.get_publishers_info_by_topic(f"rr{ns}/{srv}Reply", no_mangle=True):
+                gaps.append(f"reply writer rr{ns}/{srv}Reply")
+    return gaps
+
+
+def test_graph_complete_after_concurrent_starts(ros_node, tmp_path):
+    """Regression (CI of 2026-12-16, then 5 of 8 local starts): with the three nodes starting together
+    on two loaded cores, rclpy (Fast DDS) acknowledged every SEDP announcement of a node but left some
+    endpoints out of its graph for good: a node missing from the node list, a service that never
+    became available. The vendored rustdds re-announces its endpoints after discovering a participant
+    (nodes/vendor/rustdds/README.trocar.md). Three suites start one after another while this node
+    polls the graph (as `ros2 node list` / `wait_for_service` would); each must appear completely."""
+    node, executor = ros_node
+    for k in range(3):
+        ns = f"/concurrent{k}"
+        (tmp_path / ns.strip("/")).mkdir()
+        s = Suite(tmp_path / ns.strip("/"), extra_args=["-r", f"__ns:={ns}"])
+        try:
+            complete = spin_until(executor, lambda: not graph_gaps(node, ns), 20)
+            assert complete, f"start {k}: still missing after 20 s: {graph_gaps(node, ns)}\n{s.log()[-3000:]}"
+        finally:
+            rc = s.stop()
+        assert rc in (0, 130), f"launcher exited with {rc}:\n{s.log()[-3000:]}"
+        # Stopped nodes leave the node list at once (regression: placement's worker thread kept the
+        # context alive, so its names stayed until the participant's lease ran out).
+        gone = spin_until(executor, lambda: all(n != ns for _, n in node.get_node_names_and_namespaces()), 10)
+        assert gone, f"start {k}: still listed after stop: {node.get_node_names_and_namespaces()}"
+
+
 def test_graph_lists_nodes_topics_services_and_action(ros_node, suite):
     node, executor = ros_node
     want_topics = {

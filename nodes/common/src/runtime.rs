@@ -204,6 +204,7 @@ pub struct RosNode {
     pub args: RosArgs,
     pub domain_id: u16,
     spinner: Option<std::thread::JoinHandle<()>>,
+    discovery_refresh: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
 }
 
 impl RosNode {
@@ -273,6 +274,15 @@ impl RosNode {
         }
         let shutdown = Shutdown::new();
         shutdown.install_signal_handler()?;
+        let discovery_refresh = match start_discovery_refresh(&context) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                log.warn(format!(
+                    "ros_discovery_info refresh not started ({e}): peers that miss this node's announcement will not list it"
+                ));
+                None
+            }
+        };
         Ok(RosNode {
             node,
             context,
@@ -283,6 +293,7 @@ impl RosNode {
             args,
             domain_id,
             spinner: Some(spinner),
+            discovery_refresh,
         })
     }
 
@@ -305,6 +316,12 @@ impl RosNode {
     /// Stop the spinner and give it a moment to end, so the participant is disposed and the node
     /// leaves the graph promptly.
     pub fn stop(mut self) {
+        // The refresher holds a clone of the context: join it first, so the context is dropped with
+        // this node and announces that the node left.
+        if let Some((stop, h)) = self.discovery_refresh.take() {
+            stop.store(true, Ordering::SeqCst);
+            let _ = h.join();
+        }
         self.node.stop_spinner();
         if let Some(h) = self.spinner.take() {
             let deadline = std::time::Instant::now() + Duration::from_secs(2);
@@ -316,6 +333,61 @@ impl RosNode {
             }
         }
     }
+}
+
+/// When the refresher publishes: every 2 s for the first 20 s after start, then every 10 s.
+fn discovery_refresh_delay(elapsed: Duration) -> Duration {
+    if elapsed < Duration::from_secs(20) {
+        Duration::from_secs(2)
+    } else {
+        Duration::from_secs(10)
+    }
+}
+
+/// Publish this participant's `ros_discovery_info` (its nodes and their endpoints) again and again.
+///
+/// ros2-client publishes it only when an endpoint is created. rclpy (rmw_fastrtps) reads the topic
+/// with history depth 1 for all writers together, so when several nodes start at once (or a tool
+/// joins later and gets every writer's sample at the same time) one node's samples can replace
+/// another's before they are read, and that node stays out of `ros2 node list` for good. A fresh
+/// sample, at a time of its own, fills the gap. Same content, same participant id: peers that
+/// already list the node see no change.
+fn start_discovery_refresh(
+    context: &Context,
+) -> Result<(Arc<AtomicBool>, std::thread::JoinHandle<()>), BoxError> {
+    use ros2_client::builtin_topics::ros_discovery;
+    use ros2_client::dds::rustdds::TopicKind;
+    use ros2_client::entities_info::ParticipantEntitiesInfo;
+
+    let participant = context.domain_participant();
+    let topic = participant.create_topic(
+        ros_discovery::TOPIC_NAME.to_string(),
+        ros_discovery::TYPE_NAME.to_string(),
+        &ros_discovery::QOS_PUB,
+        TopicKind::NoKey,
+    )?;
+    let writer = participant
+        .create_publisher(&ros_discovery::QOS_PUB)?
+        .create_datawriter_no_key_cdr::<ParticipantEntitiesInfo>(&topic, None)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_flag = stop.clone();
+    let context = context.clone();
+    let handle = std::thread::Builder::new()
+        .name("ros-discovery-refresh".into())
+        .spawn(move || {
+            let started = std::time::Instant::now();
+            let mut next = started + discovery_refresh_delay(Duration::ZERO);
+            while !stop_flag.load(Ordering::SeqCst) {
+                let now = std::time::Instant::now();
+                if now >= next {
+                    // A failed write is retried at the next tick; nothing else depends on it.
+                    let _ = writer.write(context.participant_entities_info(), None);
+                    next = now + discovery_refresh_delay(now - started);
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })?;
+    Ok((stop, handle))
 }
 
 fn print_help(name: &str, specs: &[ParamSpec]) {

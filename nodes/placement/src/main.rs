@@ -783,7 +783,7 @@ fn run() -> Result<(), BoxError> {
 
     let (tx, rx) = mpsc::channel::<FromWorker>();
     let (job_tx, job_rx) = mpsc::channel::<Job>();
-    {
+    let worker_thread = {
         let mut worker = Worker {
             cfg,
             topics: topics.clone(),
@@ -799,8 +799,8 @@ fn run() -> Result<(), BoxError> {
                     worker.serve(job);
                     let _ = worker.tx.send(FromWorker::Idle);
                 }
-            })?;
-    }
+            })?
+    };
     log.info(format!(
         "{} up (domain {}): action {action_name}, placements on {}/<humanoid>, frames on {}",
         ros.names.fully_qualified(),
@@ -915,6 +915,18 @@ fn run() -> Result<(), BoxError> {
     log.info("shutting down");
     if let Some((_, flag)) = &running {
         flag.store(true, Ordering::SeqCst);
+    }
+    // The worker holds a clone of the context: let it end (a canceled goal stops at its next check)
+    // so the context is dropped and the node announces that it left the graph.
+    drop(job_tx);
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    while !worker_thread.is_finished() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if worker_thread.is_finished() {
+        let _ = worker_thread.join();
+    } else {
+        log.warn("the planning worker did not stop within 5 s: leaving without announcing it");
     }
     drop(host);
     drop(tf_pub);
