@@ -22,4 +22,4 @@ pub mod names;
 pub mod params;
 pub mod runtime;
 
-pub use runtime::{Logger, RosNode, Shutdown};
+pub use runtime::{join_within, Logger, RosNode, Shutdown};

@@ -204,7 +204,7 @@ pub struct RosNode {
     pub args: RosArgs,
     pub domain_id: u16,
     spinner: Option<std::thread::JoinHandle<()>>,
-    discovery_refresh: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
+    discovery_refresh: Option<(Shutdown, std::thread::JoinHandle<()>)>,
 }
 
 impl RosNode {
@@ -319,20 +319,27 @@ impl RosNode {
         // The refresher holds a clone of the context: join it first, so the context is dropped with
         // this node and announces that the node left.
         if let Some((stop, h)) = self.discovery_refresh.take() {
-            stop.store(true, Ordering::SeqCst);
+            stop.trigger();
             let _ = h.join();
         }
         self.node.stop_spinner();
         if let Some(h) = self.spinner.take() {
-            let deadline = std::time::Instant::now() + Duration::from_secs(2);
-            while !h.is_finished() && std::time::Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(10));
-            }
-            if h.is_finished() {
-                let _ = h.join();
-            }
+            join_within(h, Duration::from_secs(2));
         }
     }
+}
+
+/// Join `thread` if it ends within `timeout`; false (and left running) if it does not.
+pub fn join_within(thread: std::thread::JoinHandle<()>, timeout: Duration) -> bool {
+    let deadline = std::time::Instant::now() + timeout;
+    while !thread.is_finished() && std::time::Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let finished = thread.is_finished();
+    if finished {
+        let _ = thread.join();
+    }
+    finished
 }
 
 /// When the refresher publishes: every 2 s for the first 20 s after start, then every 10 s.
@@ -354,7 +361,7 @@ fn discovery_refresh_delay(elapsed: Duration) -> Duration {
 /// already list the node see no change.
 fn start_discovery_refresh(
     context: &Context,
-) -> Result<(Arc<AtomicBool>, std::thread::JoinHandle<()>), BoxError> {
+) -> Result<(Shutdown, std::thread::JoinHandle<()>), BoxError> {
     use ros2_client::builtin_topics::ros_discovery;
     use ros2_client::dds::rustdds::TopicKind;
     use ros2_client::entities_info::ParticipantEntitiesInfo;
@@ -369,22 +376,16 @@ fn start_discovery_refresh(
     let writer = participant
         .create_publisher(&ros_discovery::QOS_PUB)?
         .create_datawriter_no_key_cdr::<ParticipantEntitiesInfo>(&topic, None)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let stop_flag = stop.clone();
+    let stop = Shutdown::new();
+    let stopped = stop.clone();
     let context = context.clone();
     let handle = std::thread::Builder::new()
         .name("ros-discovery-refresh".into())
         .spawn(move || {
             let started = std::time::Instant::now();
-            let mut next = started + discovery_refresh_delay(Duration::ZERO);
-            while !stop_flag.load(Ordering::SeqCst) {
-                let now = std::time::Instant::now();
-                if now >= next {
-                    // A failed write is retried at the next tick; nothing else depends on it.
-                    let _ = writer.write(context.participant_entities_info(), None);
-                    next = now + discovery_refresh_delay(now - started);
-                }
-                std::thread::sleep(Duration::from_millis(50));
+            while !stopped.sleep(discovery_refresh_delay(started.elapsed())) {
+                // A failed write is retried at the next tick; nothing else depends on it.
+                let _ = writer.write(context.participant_entities_info(), None);
             }
         })?;
     Ok((stop, handle))

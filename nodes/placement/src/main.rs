@@ -919,13 +919,7 @@ fn run() -> Result<(), BoxError> {
     // The worker holds a clone of the context: let it end (a canceled goal stops at its next check)
     // so the context is dropped and the node announces that it left the graph.
     drop(job_tx);
-    let deadline = std::time::Instant::now() + Duration::from_secs(5);
-    while !worker_thread.is_finished() && std::time::Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    if worker_thread.is_finished() {
-        let _ = worker_thread.join();
-    } else {
+    if !trocar_node::join_within(worker_thread, Duration::from_secs(5)) {
         log.warn("the planning worker did not stop within 5 s: leaving without announcing it");
     }
     drop(host);
