@@ -143,8 +143,9 @@ def test_graph_complete_after_concurrent_starts(ros_node, tmp_path):
     node, executor = ros_node
     for k in range(3):
         ns = f"/concurrent{k}"
-        (tmp_path / ns.strip("/")).mkdir()
-        s = Suite(tmp_path / ns.strip("/"), extra_args=["-r", f"__ns:={ns}"])
+        run_dir = tmp_path / ns.strip("/")
+        run_dir.mkdir()
+        s = Suite(run_dir, extra_args=["-r", f"__ns:={ns}"])
         try:
             complete = spin_until(executor, lambda: not graph_gaps(node, ns), 20)
             assert complete, f"start {k}: still missing after 20 s: {graph_gaps(node, ns)}\n{s.log()[-3000:]}"
