@@ -60,13 +60,15 @@ fn recall_precision_and_reach() {
 }
 
 /// Both maps built to convergence (default rule, completion phase) at a coarse grid: the mirrored
-/// left map and the direct right map agree on G1 0.9465 (H1 0.979 at 0.1 m × 20 × 4) of the bins
-/// either calls reachable (target 0.99, unmet). Kinematics and collision model are mirror-symmetric
-/// (0.06 % of collision verdicts differ); the gap is that each converged build still misses ~3 % of
-/// rare bins (99 % of the bins one build has and another lacks were reached by one configuration),
-/// different ones per build: two left-arm builds with different seeds agree no better. So the test
-/// holds the mirror to that noise floor (a wrong reflection of directions or rolls would fall far
-/// below it), and to the absolute figure.
+/// left map and the direct right map agree on G1 0.9528 (0.9465 before the completion aimed at the
+/// bins' exact shapes) of the bins either calls reachable (target 0.99, unmet). Kinematics and
+/// collision model are mirror-symmetric (0.06 % of collision verdicts differ); the gap is that
+/// each converged build still misses ~2–3 % of rare bins, different ones per build: two left-arm
+/// builds with different seeds agree no better (0.9520). For 87 % of the bins one build has and
+/// the other lacks, even the nearest of the other's seeds of its neighbour bins lies ≥ 0.2 rad
+/// (max joint difference) from the configuration that found it: another part of joint space. So the
+/// test holds the mirror to that noise floor (a wrong reflection of directions or rolls would fall
+/// far below it), and to the absolute figure.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map() {
     // (H1 at 0.1 m × 20 × 4 gives 0.979 in 2 minutes; not run here.)
@@ -115,11 +117,14 @@ fn mirrored_left_map_agrees_with_a_right_map() {
 
 /// Regression (completion capped at two attempts per bin, aiming at 70 % of the box): the
 /// doubling after the completion phase still found 2–5 % more bins, so builds took 3–4 stages.
-/// Now the phase leaves under 1 % to the next doubling of all configurations evaluated (for the
-/// 7-DoF arms: H1's 4-D pose set still clips bins that no neighbour's least squares enters).
+/// Now the phase leaves under 1 % to the next doubling of all configurations evaluated.
+/// Regression for H1 (4 DoF): with the completion aiming at the bins' inscribed boxes (direction
+/// within the cell's inscribed radius) each doubling still added 2.2–2.6 %: 99 % of the bins it
+/// found lay in the direction cells' corners, which that target excludes; aiming at the exact
+/// cells it adds 0.3 %.
 #[test]
 fn completion_leaves_under_one_percent_to_the_next_doubling() {
-    for name in ["g1", "h1_2"] {
+    for name in ["g1", "h1", "h1_2"] {
         let Some(robot) = project_robot(name) else {
             continue;
         };

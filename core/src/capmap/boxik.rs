@@ -1,29 +1,16 @@
 //! Damped least squares towards a *bin* rather than a pose: the residual is the pose's distance to
-//! the bin's box (position per axis beyond a fraction of the half voxel, approach direction beyond
-//! a fraction of the direction cell's inscribed radius, roll beyond a fraction of the half roll
-//! bin), so any pose inside the bin is a solution. Used by the completion phase of a build (to
-//! reach bins next to reached ones) and by the precision check (IK into a bin). Fixed-size
-//! arithmetic: no allocation per step.
+//! the bin's exact shape (position per axis beyond the half voxel, approach direction across the
+//! planes of its direction's Voronoi cell, roll beyond the half roll bin, each less a margin), so
+//! any pose inside the bin is a solution. Used by the completion phase of a build (to reach bins
+//! next to reached ones) and by the precision check (IK into a bin). Fixed-size arithmetic: no
+//! allocation per step.
 
-use super::grid::{fast_atan2, Bin, Grid};
+use super::grid::{Bin, Grid};
 use crate::kinematics::{jacobian, ArmChain, ArmScratch, Frame};
-use nalgebra::{Matrix3, Matrix6xX, Rotation3, Vector3};
+use nalgebra::{Matrix6xX, Vector3};
 
-/// Largest arm handled by [`BoxTarget::step`].
+/// Largest arm handled by [`CellTarget::step`].
 pub(crate) const MAX_DOF: usize = 12;
-
-/// A bin as an IK target: its centre and half-widths (already scaled by the aim fraction).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct BoxTarget {
-    p: Vector3<f64>,
-    r: Matrix3<f64>,
-    d: Vector3<f64>,
-    pos: f64,
-    dir: f64,
-    roll: f64,
-    /// Orientation weight (m/rad).
-    pub(crate) w: f64,
-}
 
 #[inline]
 fn shrink(x: f64, h: f64) -> f64 {
@@ -36,37 +23,122 @@ fn shrink(x: f64, h: f64) -> f64 {
     }
 }
 
-impl BoxTarget {
-    /// The box of bin `b` of `grid`, its half-widths times `aim` (< 1 aims inside the bin);
-    /// `dir_half` is the direction cell's inscribed radius (rad).
-    pub(crate) fn new(grid: &Grid, b: Bin, dir_half: f64, aim: f64) -> BoxTarget {
-        let r = grid.orientation_matrix(b.orientation);
+/// One damped least-squares step on `q` towards residual `e` (orientation weight `w`).
+fn dls_step(
+    arm: &ArmChain,
+    s: &ArmScratch,
+    jac: &mut Matrix6xX<f64>,
+    w: f64,
+    e: &[f64; 6],
+    lambda: f64,
+    q: &mut [f64],
+) -> bool {
+    let mut n = Normal::default();
+    n.factor(arm, s, jac, w, lambda) && n.step(arm, jac, w, e, q)
+}
+
+/// Planes bounding each lattice direction's Voronoi cell: direction `x` is nearer lattice point
+/// `k` than any other (the grid's direction bin) iff `n · x ≥ 0` for every plane normal `n` of
+/// `k`. The normals are those towards the nearest [`CELL_PLANES`] other points, a superset of
+/// the cell's faces on the near-uniform lattice (tested).
+pub(crate) struct CellPlanes {
+    normals: Vec<Vector3<f64>>,
+    per: usize,
+}
+
+/// Planes kept per direction cell.
+pub(crate) const CELL_PLANES: usize = 10;
+
+impl CellPlanes {
+    pub(crate) fn new(directions: &[Vector3<f64>]) -> CellPlanes {
+        let per = CELL_PLANES.min(directions.len().saturating_sub(1));
+        let nbrs = direction_neighbours(directions, per);
+        let mut normals = Vec::with_capacity(directions.len() * per);
+        for (k, nk) in nbrs.iter().enumerate() {
+            for &j in nk {
+                normals.push((directions[k] - directions[j as usize]).normalize());
+            }
+        }
+        CellPlanes { normals, per }
+    }
+
+    /// The plane normals of direction `k`'s cell.
+    #[inline]
+    pub(crate) fn of(&self, k: usize) -> &[Vector3<f64>] {
+        &self.normals[k * self.per..(k + 1) * self.per]
+    }
+}
+
+/// A bin as an IK target by its exact shape: the voxel (per axis), the approach direction's
+/// Voronoi cell (its planes) and the roll interval, each shrunk by a margin of `(1 − aim)` times
+/// its half-width, so that a pose with zero residual lies in the bin. (An earlier target, the
+/// inscribed box — the direction within the cell's inscribed radius — left out the cell's
+/// corners, a fifth of its area: there lay 99 % of the bins H1's completion missed, the 4-DoF
+/// arm's orientations at a position being a curve that clips many cells only there.)
+#[derive(Clone, Copy)]
+pub(crate) struct CellTarget<'a> {
+    grid: &'a Grid,
+    planes: &'a [Vector3<f64>],
+    k: usize,
+    p: Vector3<f64>,
+    pos: f64,
+    /// Each plane must be cleared by this much (`n · x ≥ margin`).
+    margin: f64,
+    roll_c: f64,
+    roll: f64,
+    /// Orientation weight (m/rad): the half voxel over the smaller angular half-width.
+    pub(crate) w: f64,
+}
+
+impl<'a> CellTarget<'a> {
+    /// The bin `b` of `grid`; `planes` of its lattice; `dir_half` the cells' inscribed radius.
+    pub(crate) fn new(
+        grid: &'a Grid,
+        planes: &'a CellPlanes,
+        b: Bin,
+        dir_half: f64,
+        aim: f64,
+    ) -> CellTarget<'a> {
+        let (k, r) = grid.split(b.orientation);
         let (pos, roll) = grid.half_widths();
-        BoxTarget {
+        CellTarget {
+            grid,
+            planes: planes.of(k as usize),
+            k: k as usize,
             p: grid.voxel_center(b.voxel),
-            d: r.column(0).into(),
-            r,
             pos: pos * aim,
-            dir: dir_half * aim,
+            margin: ((1.0 - aim) * dir_half).sin(),
+            roll_c: grid.roll_center(r),
             roll: roll * aim,
             w: pos / roll.min(dir_half),
         }
     }
 
-    /// Weighted dead-zone residual of pose `f`: zero inside the (scaled) box.
+    /// Weighted dead-zone residual of pose `f` (target minus current: position, then the
+    /// world-frame rotation vector that takes `f` towards the bin): zero inside the shrunk bin.
     #[inline]
     pub(crate) fn residual(&self, f: &Frame) -> [f64; 6] {
         let dp = self.p - f.p;
-        let rerr = log_map(&(self.r * f.r.transpose()));
-        let along = rerr.dot(&self.d);
-        let perp = rerr - self.d * along;
-        let pn = perp.norm();
-        let perp = if pn > self.dir {
-            perp * ((pn - self.dir) / pn)
-        } else {
-            Vector3::zeros()
-        };
-        let rot = perp + self.d * shrink(along, self.roll);
+        let x: Vector3<f64> = f.r.column(0).into();
+        let y: Vector3<f64> = f.r.column(1).into();
+        // Tilt x across every plane it is short of: rotating x by v (x × n)/|x × n|² raises n · x
+        // by v to first order.
+        let mut rot = Vector3::zeros();
+        for n in self.planes {
+            let v = self.margin - n.dot(&x);
+            if v > 0.0 {
+                let c = x.cross(n);
+                rot += c * (v.min(1.0) / c.norm_squared().max(1e-6));
+            }
+        }
+        // Roll about x (the roll grows with a positive turn about the approach direction).
+        let mut d = self.grid.roll_of_fast(self.k, &x, &y) - self.roll_c;
+        if d > std::f64::consts::PI {
+            d -= std::f64::consts::TAU;
+        } else if d < -std::f64::consts::PI {
+            d += std::f64::consts::TAU;
+        }
+        rot -= x * shrink(d, self.roll);
         [
             shrink(dp.x, self.pos),
             shrink(dp.y, self.pos),
@@ -88,8 +160,7 @@ impl BoxTarget {
         lambda: f64,
         q: &mut [f64],
     ) -> bool {
-        let mut n = Normal::default();
-        n.factor(arm, s, jac, self.w, lambda) && n.step(arm, jac, self.w, e, q)
+        dls_step(arm, s, jac, self.w, e, lambda, q)
     }
 }
 
@@ -97,27 +168,6 @@ impl BoxTarget {
 #[inline]
 pub(crate) fn norm2(e: &[f64; 6]) -> f64 {
     e.iter().map(|x| x * x).sum()
-}
-
-/// Rotation vector (axis × angle) of the rotation matrix `m`: from its skew part and trace (the
-/// angle by the polynomial arctangent, within 2e-6 rad: a residual, not a measurement), with
-/// nalgebra's general path near a half turn (where the skew part vanishes).
-#[inline]
-pub(crate) fn log_map(m: &Matrix3<f64>) -> Vector3<f64> {
-    let c = (m[(0, 0)] + m[(1, 1)] + m[(2, 2)] - 1.0) * 0.5;
-    if c < -0.9 {
-        return Rotation3::from_matrix_unchecked(*m).scaled_axis();
-    }
-    let v = Vector3::new(
-        m[(2, 1)] - m[(1, 2)],
-        m[(0, 2)] - m[(2, 0)],
-        m[(1, 0)] - m[(0, 1)],
-    ) * 0.5;
-    let s = v.norm();
-    if s < 1e-12 {
-        return v;
-    }
-    v * (fast_atan2(s, c.min(1.0)) / s)
 }
 
 /// The Cholesky factor of the damped normal matrix JᵀWJ + λ(I + diag) at one configuration, for
@@ -307,6 +357,7 @@ pub(crate) fn direction_neighbours(directions: &[Vector3<f64>], k: usize) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Rotation3;
     use rand::{Rng, SeedableRng};
 
     /// The damped normal-equation step (unrolled paths for 4 and 7 joints, and the generic one)
@@ -375,37 +426,121 @@ mod tests {
         }
     }
 
-    /// The skew/trace log map recovers axis × angle of random rotations of every size, small
-    /// ones and ones near a half turn included: the axis exactly, the angle within the
-    /// polynomial arctangent's bound.
-    #[test]
-    fn log_map_recovers_axis_angle() {
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
-        for i in 0..20_000 {
-            let axis = nalgebra::Unit::new_normalize(Vector3::new(
+    fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
+        loop {
+            let v = Vector3::new(
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
                 rng.random_range(-1.0..1.0),
-            ));
-            let angle = match i % 4 {
-                0 => rng.random_range(0.0..1e-6),
-                1 => std::f64::consts::PI - rng.random_range(0.0..1e-3),
-                _ => rng.random_range(0.0..std::f64::consts::PI),
-            };
-            let r = Rotation3::from_axis_angle(&axis, angle);
-            let fast = log_map(r.matrix());
-            let truth = axis.into_inner() * angle;
-            // Near a half turn axis × π and −axis × π are the same rotation.
-            let d = (fast - truth).norm().min((fast + truth).norm());
-            // (The half-turn fallback is nalgebra's, whose acos loses digits there; elsewhere
-            // the angle is the polynomial arctangent's and the axis exact.)
-            let half_turn = angle.cos() < -0.9;
-            let tol = if half_turn { 1e-7 } else { 2e-6 };
-            assert!(d < tol, "angle {angle}: {fast:?} vs {truth:?}");
-            if angle > 1e-9 && !half_turn {
-                let axis_err = (fast.normalize() - axis.into_inner()).norm();
-                assert!(axis_err < 1e-9, "angle {angle}: axis off by {axis_err}");
+            );
+            if v.norm() > 0.1 && v.norm() < 1.0 {
+                return v.normalize();
             }
+        }
+    }
+
+    /// The planes of a cell hold exactly the directions whose nearest lattice point it is, for
+    /// lattices from coarse to finer than the reference grid's.
+    #[test]
+    fn cell_planes_bound_the_direction_cells() {
+        use crate::capmap::direction::DirectionLattice;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(31);
+        for n in [12, 20, 50, 100, 200, 400] {
+            let lattice = DirectionLattice::new(n);
+            let planes = CellPlanes::new(lattice.directions());
+            for _ in 0..20_000 {
+                let x = random_unit(&mut rng);
+                let k = lattice.nearest_brute_force(&x);
+                let inside = |c: usize| planes.of(c).iter().all(|p| p.dot(&x) >= -1e-12);
+                assert!(inside(k), "{n} directions: {x:?} outside its own cell {k}");
+                // Another cell claims x only on a shared face (a tie).
+                let j = lattice.nearest_brute_force(&(x + random_unit(&mut rng) * 0.3));
+                if j != k && inside(j) {
+                    let dk = x.dot(&lattice.direction(k));
+                    let dj = x.dot(&lattice.direction(j));
+                    assert!((dk - dj).abs() < 1e-9, "{n}: {x:?} in cells {k} and {j}");
+                }
+            }
+        }
+    }
+
+    /// Zero residual only inside the bin, and plain Gauss–Newton on the pose alone (no arm)
+    /// walks poses from around a bin into it: the signs and first-order sizes of the tilt and
+    /// roll terms. Corners of the direction cell included (poses there start outside the
+    /// inscribed box).
+    #[test]
+    fn cell_target_is_zero_inside_and_leads_into_the_bin() {
+        use crate::capmap::grid::{GridParams, VoxelBox};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(32);
+        for (dirs, rolls) in [(50, 8), (100, 12)] {
+            let g = Grid::new(
+                GridParams {
+                    voxel: 0.02,
+                    directions: dirs,
+                    rolls,
+                },
+                VoxelBox {
+                    lo: [-4, -4, -4],
+                    dims: [8, 8, 8],
+                },
+            )
+            .unwrap();
+            let planes = CellPlanes::new(g.lattice().directions());
+            let half = inscribed_radius(g.lattice().directions());
+            let (mut zero_in, mut led, mut corners, trials) = (0, 0, 0, 3000);
+            for _ in 0..trials {
+                let b = Bin {
+                    voxel: rng.random_range(0..g.voxel_count() as u32),
+                    orientation: rng.random_range(0..g.orientations() as u32),
+                };
+                let t = CellTarget::new(&g, &planes, b, half, 0.95);
+                // A pose up to a bin-width or so away from the bin's centre.
+                let axis = nalgebra::Unit::new_normalize(random_unit(&mut rng));
+                let tilt = Rotation3::from_axis_angle(&axis, rng.random_range(0.0..0.6));
+                let mut f = Frame {
+                    r: tilt.matrix() * g.orientation_matrix(b.orientation),
+                    p: g.voxel_center(b.voxel)
+                        + random_unit(&mut rng) * rng.random_range(0.0..0.02),
+                };
+                let e = t.residual(&f);
+                if norm2(&e) == 0.0 {
+                    zero_in += 1;
+                    assert_eq!(
+                        g.discretize_frame(&f),
+                        Some(b),
+                        "zero residual outside the bin"
+                    );
+                }
+                // (A step ends on the shrunk bin's boundary, up to rounding: 1e-18 m.)
+                let done = |e: &[f64; 6]| norm2(e) < 1e-24;
+                for _ in 0..20 {
+                    let e = t.residual(&f);
+                    if done(&e) {
+                        break;
+                    }
+                    let w = Vector3::new(e[3], e[4], e[5]) / t.w;
+                    f.r = Rotation3::new(w).matrix() * f.r;
+                    f.p += Vector3::new(e[0], e[1], e[2]);
+                }
+                if done(&t.residual(&f)) {
+                    assert_eq!(g.discretize_frame(&f), Some(b));
+                    led += 1;
+                    // Outside the cell's inscribed cone: a corner.
+                    let x: Vector3<f64> = f.r.column(0).into();
+                    let k = g.split(b.orientation).0 as usize;
+                    corners += (x.dot(&g.lattice().direction(k)).acos() > half) as u32;
+                }
+            }
+            assert!(zero_in > 0, "no start inside a bin");
+            assert!(
+                led as f64 > 0.99 * trials as f64,
+                "{dirs} × {rolls}: {led} of {trials} led into their bin"
+            );
+            // It leads into the cells' corners too.
+            assert!(
+                corners > 0,
+                "{dirs} × {rolls}: none ended outside the inscribed cone"
+            );
         }
     }
 }

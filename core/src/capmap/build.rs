@@ -26,8 +26,9 @@
 //! gives a seed (its sample of least key); for each seed, every neighbour bin (the six
 //! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
 //! seen about each, tabled — and the rolls beside it; the two adjacent rolls) that is not reached
-//! gets damped least-squares steps from the seed's configuration into the neighbour's box
-//! (`boxik`; up to six, each only while the last halved the residual). Each iterate is a
+//! gets damped least-squares steps from the seed's configuration into the neighbour bin's exact
+//! shape (`boxik`: voxel, direction cell by its planes, roll interval; up to six steps, each only
+//! while the last halved the residual). Each iterate is a
 //! configuration: FK, self-collision and D like a uniform sample, recorded when it lands
 //! collision-free in an unreached bin, and seeding the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
@@ -157,7 +158,7 @@ impl Default for BuildOptions {
 
 /// Revision of the build algorithm: raised whenever a change makes the same options build a
 /// different map, so that maps cached by earlier revisions are not taken for this one's.
-pub const BUILD_REVISION: u32 = 1;
+pub const BUILD_REVISION: u32 = 2;
 
 impl BuildOptions {
     /// A short hash of everything that decides which map these options build (all but the grid,
@@ -280,7 +281,7 @@ fn sample_order(ka: u64, qa: &[f64; MAX_DOF], kb: u64, qb: &[f64; MAX_DOF]) -> s
 /// Samples counted at once (see [`Acc::flush`]).
 const BATCH: usize = 64;
 /// Largest arm handled.
-use super::boxik::{norm2, BoxTarget, MAX_DOF};
+use super::boxik::{norm2, CellPlanes, CellTarget, MAX_DOF};
 use super::huge::HugeArray;
 
 /// A collision-free sample waiting to be counted.
@@ -328,6 +329,8 @@ struct Ctx<'a> {
     /// `nbr_roll[o * D + j]`: the roll bin, about the `j`-th neighbour direction of orientation
     /// bin `o`'s direction, of `o`'s centre rotation (D = neighbours per direction).
     nbr_roll: Vec<u16>,
+    /// The direction cells' planes (the completion's targets are the bins' exact shapes).
+    planes: CellPlanes,
 }
 
 impl Ctx<'_> {
@@ -584,7 +587,7 @@ impl Acc {
     /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
     /// the nearest lattice directions at the seed bin's roll and beside it, the two adjacent rolls)
     /// that was not reached before the round gets `iterations` damped least-squares steps from the
-    /// seed's configuration towards the neighbour's box. Every iterate is a configuration: FK'd and
+    /// seed's configuration towards the neighbour bin. Every iterate is a configuration: FK'd and
     /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
     /// reached before the round.
     fn frontier_unit(&mut self, ctx: &Ctx, fr: &Frontier, seeds: &[Seed], first: u64) {
@@ -655,7 +658,7 @@ impl Acc {
                     continue;
                 }
                 self.attempted.push(nb);
-                let target = BoxTarget::new(g, g.bin(nb), ctx.dir_half, fr.aim);
+                let target = CellTarget::new(g, &ctx.planes, g.bin(nb), ctx.dir_half, fr.aim);
                 for j in 0..dof {
                     self.q[j] = sd.q[j] as f64;
                 }
@@ -1056,6 +1059,7 @@ pub fn build(
         dir_nbrs,
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
         nbr_roll,
+        planes: CellPlanes::new(grid.lattice().directions()),
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
@@ -1282,7 +1286,6 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
     let mut voxel_index = vec![u32::MAX; bbox.count()];
     let mut voxel_coords = Vec::new();
     let mut voxel_counts = Vec::new();
-    let mut voxel_rank = vec![0u32];
     let mut voxel_bits: Vec<u64> = Vec::new();
     let mut bin_counts: Vec<u8> = Vec::new();
     let mut reps: Vec<u16> = Vec::new();
@@ -1312,7 +1315,6 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
             }
         }
         voxel_bits.extend_from_slice(&bits);
-        voxel_rank.push(bin_counts.len() as u32);
         for f in 0..REP_FACES {
             let s = v * REP_FACES + f;
             if acc.rep_key[s] == u64::MAX {
@@ -1361,7 +1363,6 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
         &voxel_index,
         &voxel_coords,
         &voxel_counts,
-        &voxel_rank,
         &voxel_bits,
         &super::map::pack_counts(&bin_counts),
         &reps,

@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 
 pub const MAGIC: &[u8; 8] = b"TROCAPMP";
 /// Bumped whenever the layout or the meaning of any stored array changes.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 const PREFIX: usize = 64;
 
 #[cfg(target_endian = "big")]

@@ -373,6 +373,13 @@ impl Grid {
         s.atan2(c)
     }
 
+    /// [`Self::roll_of`] by the polynomial arctangent (within 2e-6 rad).
+    #[inline]
+    pub(crate) fn roll_of_fast(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> f64 {
+        let (s, c) = self.roll_sin_cos(k, x, y);
+        fast_atan2(s, c)
+    }
+
     /// The (unnormalized) sine and cosine whose arctangent is [`Self::roll_of`].
     #[inline]
     fn roll_sin_cos(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> (f64, f64) {

@@ -8,7 +8,6 @@
 //! | `voxel_index` | u32 | box voxels | compact voxel id, or `u32::MAX` when no bin of it is reachable |
 //! | `voxel_coords` | u32 | compact voxels | box voxel number |
 //! | `voxel_counts` | u32 | compact voxels | collision-free sampled configurations in the voxel (saturating) |
-//! | `voxel_rank` | u32 | compact voxels + 1 | index of the voxel's first reachable bin in `bin_counts` |
 //! | `voxel_bits` | u64 | compact voxels × ⌈O/64⌉ | bit `o`: orientation bin `o` of the voxel is reachable |
 //! | `bin_counts` | u2 (four per byte, lowest bits first) | reachable bins | count class of each reachable bin, voxel-major (see [`encode_count`]) |
 //! | `reps` | u16 | compact voxels × 6 × dof | representative configuration per voxel and approach face (±x, ±y, ±z), joints quantized over their limits; `u16::MAX` in joint 0 = none |
@@ -17,7 +16,8 @@
 //! | `directions` | f64 | directions × 3 | the lattice the map was built with (checked on load) |
 //!
 //! O = directions × rolls. Reachable bins are found by `voxel_index` → `voxel_bits`; their count by
-//! rank (popcount) into `bin_counts`.
+//! rank (popcount) into `bin_counts`: each voxel's first rank (a prefix sum of its bits' popcounts,
+//! 4 bytes per voxel) is derived when the map is opened, not stored (format 4; format 3 stored it).
 
 use super::grid::{Bin, Grid, GridParams, VoxelBox};
 use super::CapmapError;
@@ -142,7 +142,6 @@ pub(crate) struct Ranges {
     pub voxel_index: Range<usize>,
     pub voxel_coords: Range<usize>,
     pub voxel_counts: Range<usize>,
-    pub voxel_rank: Range<usize>,
     pub voxel_bits: Range<usize>,
     pub bin_counts: Range<usize>,
     pub reps: Range<usize>,
@@ -151,11 +150,10 @@ pub(crate) struct Ranges {
     pub directions: Range<usize>,
 }
 
-pub(crate) const SECTION_NAMES: [&str; 10] = [
+pub(crate) const SECTION_NAMES: [&str; 9] = [
     "voxel_index",
     "voxel_coords",
     "voxel_counts",
-    "voxel_rank",
     "voxel_bits",
     "bin_counts",
     "reps",
@@ -175,6 +173,8 @@ pub struct CapabilityMap {
     /// u64 words per orientation in `inverse_bits`.
     inv_words: usize,
     voxels: usize,
+    /// Index of each compact voxel's first reachable bin in `bin_counts` (voxels + 1 entries).
+    rank: Vec<u32>,
 }
 
 impl std::fmt::Debug for CapabilityMap {
@@ -189,7 +189,7 @@ impl std::fmt::Debug for CapabilityMap {
 }
 
 /// Sizes that determine the section lengths.
-fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 10] {
+fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 9] {
     let o = meta.grid.orientations();
     let words = o.div_ceil(64);
     let inv_words = voxels.div_ceil(64);
@@ -197,7 +197,6 @@ fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 10] {
         meta.bbox.count() * 4,
         voxels * 4,
         voxels * 4,
-        (voxels + 1) * 4,
         voxels * words * 8,
         (meta.reachable_bins as usize).div_ceil(4),
         voxels * super::map::REP_FACES * meta.dof * 2,
@@ -216,7 +215,6 @@ impl CapabilityMap {
         voxel_index: &[u32],
         voxel_coords: &[u32],
         voxel_counts: &[u32],
-        voxel_rank: &[u32],
         voxel_bits: &[u64],
         bin_counts: &[u8],
         reps: &[u16],
@@ -224,11 +222,10 @@ impl CapabilityMap {
         inverse_rot: &[f32],
         directions: &[f64],
     ) -> CapabilityMap {
-        let parts: [&[u8]; 10] = [
+        let parts: [&[u8]; 9] = [
             bytemuck::cast_slice(voxel_index),
             bytemuck::cast_slice(voxel_coords),
             bytemuck::cast_slice(voxel_counts),
-            bytemuck::cast_slice(voxel_rank),
             bytemuck::cast_slice(voxel_bits),
             bin_counts,
             bytemuck::cast_slice(reps),
@@ -281,11 +278,11 @@ impl CapabilityMap {
         if meta.joint_lower.len() != meta.dof || meta.joint_upper.len() != meta.dof {
             return Err(bad("joint limits do not match the dof".into()));
         }
-        let rank_len = meta.sections[3].len as usize;
-        if !rank_len.is_multiple_of(4) || rank_len < 4 {
-            return Err(bad("voxel_rank section has a bad length".into()));
+        let coords_len = meta.sections[1].len as usize;
+        if !coords_len.is_multiple_of(4) {
+            return Err(bad("voxel_coords section has a bad length".into()));
         }
-        let voxels = rank_len / 4 - 1;
+        let voxels = coords_len / 4;
         let want = expected_lens(&meta, voxels);
         let mut ranges = Vec::new();
         for (i, (s, name)) in meta.sections.iter().zip(SECTION_NAMES).enumerate() {
@@ -313,16 +310,15 @@ impl CapabilityMap {
             voxel_index: ranges[0].clone(),
             voxel_coords: ranges[1].clone(),
             voxel_counts: ranges[2].clone(),
-            voxel_rank: ranges[3].clone(),
-            voxel_bits: ranges[4].clone(),
-            bin_counts: ranges[5].clone(),
-            reps: ranges[6].clone(),
-            inverse_bits: ranges[7].clone(),
-            inverse_rot: ranges[8].clone(),
-            directions: ranges[9].clone(),
+            voxel_bits: ranges[3].clone(),
+            bin_counts: ranges[4].clone(),
+            reps: ranges[5].clone(),
+            inverse_bits: ranges[6].clone(),
+            inverse_rot: ranges[7].clone(),
+            directions: ranges[8].clone(),
         };
         let words = meta.grid.orientations().div_ceil(64);
-        let map = CapabilityMap {
+        let mut map = CapabilityMap {
             meta,
             grid,
             storage,
@@ -330,19 +326,29 @@ impl CapabilityMap {
             words,
             inv_words: voxels.div_ceil(64),
             voxels,
+            rank: Vec::new(),
         };
+        // Each voxel's first rank: the prefix sum of the bits' popcounts.
+        let mut rank = Vec::with_capacity(voxels + 1);
+        let mut total = 0u64;
+        rank.push(0u32);
+        for v in map.voxel_bits().chunks_exact(words) {
+            total += v.iter().map(|w| w.count_ones() as u64).sum::<u64>();
+            if total > u32::MAX as u64 {
+                return Err(bad("more reachable bins than a u32 counts".into()));
+            }
+            rank.push(total as u32);
+        }
+        if total != map.meta.reachable_bins {
+            return Err(bad(format!(
+                "voxel_bits hold {total} reachable bins, the header says {}",
+                map.meta.reachable_bins
+            )));
+        }
+        map.rank = rank;
         // Internal consistency that the lookup relies on (cheap: O(voxels)).
         let idx = map.voxel_index();
         let coords = map.voxel_coords_arr();
-        let rank = map.voxel_rank();
-        if rank[0] != 0
-            || rank[voxels] as u64 != map.meta.reachable_bins
-            || rank.windows(2).any(|w| w[0] > w[1])
-        {
-            return Err(bad(
-                "voxel_rank is not a prefix sum of the reachable bins".into()
-            ));
-        }
         for (c, &b) in coords.iter().enumerate() {
             if b as usize >= idx.len() || idx[b as usize] != c as u32 {
                 return Err(bad("voxel_index and voxel_coords disagree".into()));
@@ -386,7 +392,7 @@ impl CapabilityMap {
         self.sl(&self.r.voxel_coords)
     }
     fn voxel_rank(&self) -> &[u32] {
-        self.sl(&self.r.voxel_rank)
+        &self.rank
     }
     pub(crate) fn voxel_bits(&self) -> &[u64] {
         self.sl(&self.r.voxel_bits)

@@ -5,7 +5,7 @@
 //!
 //! Each works for the map's own arm and, through [`MirroredMap`], for the other arm.
 
-use super::boxik::{norm2, BoxTarget};
+use super::boxik::{norm2, CellPlanes, CellTarget};
 use super::grid::Bin;
 use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
@@ -118,9 +118,9 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
 /// For `n` uniformly drawn reachable bins of `map` (its own arm): IK into the bin, i.e. to a pose
 /// within the bin's half-widths of its centre (any pose inside the bin is a solution: for a 4-DoF
 /// arm the reachable poses form a 4-D set in 6-D, which may cross a bin away from its centre).
-/// Damped least squares on the distance to the bin's box (position per axis beyond the half
-/// voxel, approach direction beyond the direction cell's inscribed radius, roll beyond the half
-/// roll bin; see `boxik`), seeded by the bin's representative configuration, then the voxel's
+/// Damped least squares on the distance to the bin (position per axis beyond the half voxel,
+/// approach direction across its Voronoi cell's planes, roll beyond the half roll bin, each less a
+/// margin; see `boxik`), seeded by the bin's representative configuration, then the voxel's
 /// other representatives, then those of the 26 surrounding voxels, then 1024 random
 /// configurations (a 4-DoF arm clips many bins in slivers that few starts lead into: 48 starts
 /// solved 0.927 of H1's, 1024 solve 0.973); success when an iterate is collision-free and D puts
@@ -138,10 +138,11 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
     let mut cs = CollisionScratch::default();
     let mut jac = Matrix6xX::zeros(arm.dof());
     let total = map.reachable_bin_count();
+    let planes = CellPlanes::new(g.lattice().directions());
     let (mut solved, mut from_rep) = (0u64, 0u64);
     for _ in 0..n {
         let b = nth_reachable_bin(map, rng.random_range(0..total));
-        let target = BoxTarget::new(g, b, dir_half, 0.95);
+        let target = CellTarget::new(g, &planes, b, dir_half, 0.95);
         let mut seeds: Vec<Vec<f64>> = Vec::new();
         seeds.extend(map.representative(b));
         if let Some(c) = map.compact_id(b.voxel) {
@@ -196,7 +197,7 @@ fn into_bin(
     s: &mut ArmScratch,
     cs: &mut CollisionScratch,
     jac: &mut Matrix6xX<f64>,
-    target: &BoxTarget,
+    target: &CellTarget,
     b: Bin,
     g: &super::grid::Grid,
     q0: &[f64],
