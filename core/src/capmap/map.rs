@@ -206,6 +206,35 @@ fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 9] {
     ]
 }
 
+/// Each voxel's first rank (the prefix sum of its bits' popcounts; voxels + 1 entries, truncated to
+/// u32) and the total, with the POPCNT instruction where the CPU has it (the baseline x86-64 build
+/// counts bits in software, several times slower on a 60-MB map).
+fn prefix_ranks(bits: &[u64], words: usize) -> (Vec<u32>, u64) {
+    #[inline(always)]
+    fn body(bits: &[u64], words: usize) -> (Vec<u32>, u64) {
+        let mut rank = Vec::with_capacity(bits.len() / words.max(1) + 1);
+        let mut total = 0u64;
+        rank.push(0u32);
+        for v in bits.chunks_exact(words.max(1)) {
+            total += v.iter().map(|w| w.count_ones() as u64).sum::<u64>();
+            rank.push(total as u32);
+        }
+        (rank, total)
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "popcnt")]
+        unsafe fn with_popcnt(bits: &[u64], words: usize) -> (Vec<u32>, u64) {
+            body(bits, words)
+        }
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the CPU has POPCNT (checked just above).
+            return unsafe { with_popcnt(bits, words) };
+        }
+    }
+    body(bits, words)
+}
+
 impl CapabilityMap {
     /// Assemble a map from its metadata (sections filled in here) and arrays.
     #[allow(clippy::too_many_arguments)]
@@ -328,16 +357,9 @@ impl CapabilityMap {
             voxels,
             rank: Vec::new(),
         };
-        // Each voxel's first rank: the prefix sum of the bits' popcounts.
-        let mut rank = Vec::with_capacity(voxels + 1);
-        let mut total = 0u64;
-        rank.push(0u32);
-        for v in map.voxel_bits().chunks_exact(words) {
-            total += v.iter().map(|w| w.count_ones() as u64).sum::<u64>();
-            if total > u32::MAX as u64 {
-                return Err(bad("more reachable bins than a u32 counts".into()));
-            }
-            rank.push(total as u32);
+        let (rank, total) = prefix_ranks(map.voxel_bits(), words);
+        if total > u32::MAX as u64 {
+            return Err(bad("more reachable bins than a u32 counts".into()));
         }
         if total != map.meta.reachable_bins {
             return Err(bad(format!(
@@ -666,6 +688,37 @@ pub fn dequantize(u: u16, lo: f64, hi: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The ranks derived on load (POPCNT path where the CPU has it) are the prefix sums of a
+    /// plain bit-by-bit count.
+    #[test]
+    fn prefix_ranks_are_prefix_sums_of_the_set_bits() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let bits: Vec<u64> = (0..19 * 300)
+            .map(|i| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                if i % 7 == 0 {
+                    0
+                } else {
+                    x
+                }
+            })
+            .collect();
+        let (rank, total) = prefix_ranks(&bits, 19);
+        let mut want = vec![0u32];
+        let mut t = 0u64;
+        for v in bits.chunks_exact(19) {
+            t += v
+                .iter()
+                .map(|w| (0..64).filter(|b| w >> b & 1 == 1).count() as u64)
+                .sum::<u64>();
+            want.push(t as u32);
+        }
+        assert_eq!(rank, want);
+        assert_eq!(total, t);
+    }
 
     #[test]
     fn count_classes_round_trip_to_their_lower_end() {
