@@ -23,20 +23,6 @@ fn shrink(x: f64, h: f64) -> f64 {
     }
 }
 
-/// One damped least-squares step on `q` towards residual `e` (orientation weight `w`).
-fn dls_step(
-    arm: &ArmChain,
-    s: &ArmScratch,
-    jac: &mut Matrix6xX<f64>,
-    w: f64,
-    e: &[f64; 6],
-    lambda: f64,
-    q: &mut [f64],
-) -> bool {
-    let mut n = Normal::default();
-    n.factor(arm, s, jac, w, lambda) && n.step(arm, jac, w, e, q)
-}
-
 /// Planes bounding each lattice direction's Voronoi cell: direction `x` is nearer lattice point
 /// `k` than any other (the grid's direction bin) iff `n · x ≥ 0` for every plane normal `n` of
 /// `k`. The normals are those towards the nearest [`CELL_PLANES`] other points, a superset of
@@ -160,7 +146,8 @@ impl<'a> CellTarget<'a> {
         lambda: f64,
         q: &mut [f64],
     ) -> bool {
-        dls_step(arm, s, jac, self.w, e, lambda, q)
+        let mut n = Normal::default();
+        n.factor(arm, s, jac, self.w, lambda) && n.step(arm, jac, self.w, e, q)
     }
 }
 
@@ -357,6 +344,7 @@ pub(crate) fn direction_neighbours(directions: &[Vector3<f64>], k: usize) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::capmap::validate::random_unit;
     use nalgebra::Rotation3;
     use rand::{Rng, SeedableRng};
 
@@ -422,19 +410,6 @@ mod tests {
                     let want = (q[i] + g[i]).clamp(arm.lower[i], arm.upper[i]);
                     assert_eq!(q1[i], want, "{name}: generic path, joint {i}");
                 }
-            }
-        }
-    }
-
-    fn random_unit(rng: &mut impl Rng) -> Vector3<f64> {
-        loop {
-            let v = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
-            if v.norm() > 0.1 && v.norm() < 1.0 {
-                return v.normalize();
             }
         }
     }

@@ -122,8 +122,9 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
 /// approach direction across its Voronoi cell's planes, roll beyond the half roll bin, each less a
 /// margin; see `boxik`), seeded by the bin's representative configuration, then the voxel's
 /// other representatives, then those of the 26 surrounding voxels, then 1024 random
-/// configurations (a 4-DoF arm clips many bins in slivers that few starts lead into: 48 starts
-/// solved 0.927 of H1's, 1024 solve 0.973); success when an iterate is collision-free and D puts
+/// configurations (a 4-DoF arm clips many bins in slivers that few starts lead into: towards the
+/// bins' inscribed boxes 48 starts solved 0.927 of H1's and 1024 solved 0.973; towards their exact
+/// shapes 1024 solve 1.000); success when an iterate is collision-free and D puts
 /// it in the bin.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
     let side = map.arm();
