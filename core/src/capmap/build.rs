@@ -53,6 +53,7 @@ use crate::robot::{Robot, Side};
 use nalgebra::{Rotation3, UnitQuaternion};
 use rand::{RngCore, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet, VecDeque};
 use std::hash::{BuildHasherDefault, Hasher};
@@ -882,7 +883,6 @@ fn run_units<F>(
 
 /// Set `reached` to the union of the accumulators' reached bins.
 fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
-    use rayon::prelude::*;
     reached
         .par_iter()
         .enumerate()
@@ -893,11 +893,14 @@ fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
 /// order, as seeds (empties the accumulators' lists). Each thread sorts its own list, then the
 /// sorted lists are merged.
 fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
-    use rayon::prelude::*;
     let lists: Vec<Vec<(u64, NewBin)>> = accs
         .par_iter_mut()
         .map(|a| {
-            let mut v: Vec<(u64, NewBin)> = a.new_bins.drain().collect();
+            // Moved out, not drained: a drain visits every bucket, and the table keeps the
+            // capacity of the uniform stage (millions of bins) through thousands of rounds of a
+            // few thousand.
+            let mut v: Vec<(u64, NewBin)> = std::mem::take(&mut a.new_bins).into_iter().collect();
+            a.new_bins.reserve(v.len().min(1 << 16));
             v.sort_unstable_by(new_bin_order);
             v
         })
@@ -1140,9 +1143,10 @@ pub fn build(
                     });
                     seeds_done += n as u64;
                     frontier_samples += done.load(Ordering::Relaxed) - before;
-                    for a in accs.iter_mut() {
+                    accs.par_iter_mut().for_each(|a| {
                         for &b in &a.attempted {
-                            // Saturating: a bin may be attempted by many seeds of one round.
+                            // Saturating (a bin may be attempted by many seeds of one round),
+                            // and the same whichever thread adds first.
                             let _ = tries[b as usize].fetch_update(
                                 Ordering::Relaxed,
                                 Ordering::Relaxed,
@@ -1150,7 +1154,7 @@ pub fn build(
                             );
                         }
                         a.attempted.clear();
-                    }
+                    });
                     for sd in take_new_bins(&mut accs) {
                         reached[sd.bin as usize / 64]
                             .fetch_or(1 << (sd.bin % 64), Ordering::Relaxed);
