@@ -68,7 +68,10 @@ fn recall_precision_and_reach() {
 /// the other lacks, even the nearest of the other's seeds of its neighbour bins lies ≥ 0.2 rad
 /// (max joint difference) from the configuration that found it: another part of joint space. So the
 /// test holds the mirror to that noise floor (a wrong reflection of directions or rolls would fall
-/// far below it), and to the absolute figure.
+/// far below it), and to the absolute figure. Then IK judges the bins where the two disagree: the
+/// right arm reaches the bins only the mirror has as often as those only the direct build has
+/// (which a right-arm configuration did reach), so with the bins both have, ≥ 99.4 % of the
+/// mirrored map's bins are confirmed reachable by the right arm.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map() {
     // (H1 at 0.1 m × 20 × 4 gives 0.979 in 2 minutes; not run here.)
@@ -113,6 +116,49 @@ fn mirrored_left_map_agrees_with_a_right_map() {
         agree >= noise - 0.01,
         "mirror {agree} below the seed-to-seed agreement {noise}"
     );
+
+    // Where the two disagree, IK decides. The bins only the direct map has were reached by a
+    // collision-free right-arm configuration: how often IK finds such a rare bin calibrates it.
+    // The bins only the mirror has must be found by right-arm IK as often (a wrong reflection
+    // would claim bins the right arm cannot reach), and the mirror images of the direct map's
+    // own bins by left-arm IK as often (the arms are mirror images). Measured: 164, 155 and 162
+    // of 200; the IK misses about a fifth of bins this rare, which its starts seldom lead into.
+    let spread = |d: Vec<BinCoords>| -> Vec<BinCoords> {
+        let mut d = d;
+        d.sort();
+        let step = (d.len() / 200).max(1);
+        d.into_iter().step_by(step).take(200).collect()
+    };
+    let claimed = spread(mirrored.difference(&direct).copied().collect());
+    let missed = spread(direct.difference(&mirrored).copied().collect());
+    // (A map's box is cropped to its reachable voxels: a bin outside it counts as not reached.)
+    let solved = |m: &CapabilityMap, bins: &[BinCoords], seed: u64| -> f64 {
+        let inside: Vec<_> = bins.iter().filter_map(|&c| m.bin_at(c)).collect();
+        validate::solve_bins(m, &robot, &inside, seed).solved as f64 / bins.len() as f64
+    };
+    let mirror_images: Vec<_> = missed.iter().map(|&c| left.mirror_coords(c)).collect();
+    let calibration = solved(&right, &missed, 0x50);
+    let only_mirror = solved(&right, &claimed, 0x51);
+    let left_images = solved(&left, &mirror_images, 0x52);
+    // Of the mirrored map's bins, those the direct map has or right-arm IK confirms (a lower
+    // bound: IK misses some reachable bins).
+    let both = mirrored.intersection(&direct).count();
+    let sound =
+        (both as f64 + only_mirror * (mirrored.len() - both) as f64) / mirrored.len() as f64;
+    eprintln!(
+        "g1 mirror: IK reaches {calibration:.3} of the right bins only the direct map has, \
+         {only_mirror:.3} of those only the mirror has, and (left arm) {left_images:.3} of the \
+         mirror images of the first; mirrored bins confirmed {sound:.4}"
+    );
+    assert!(
+        calibration >= 0.5,
+        "IK into known reachable bins: {calibration}"
+    );
+    assert!(
+        only_mirror >= calibration - 0.1 && left_images >= calibration - 0.1,
+        "calibration {calibration}, mirror-only {only_mirror}, left images {left_images}"
+    );
+    assert!(sound >= 0.99, "confirmed {sound}");
 }
 
 /// Regression (completion capped at two attempts per bin, aiming at 70 % of the box): the

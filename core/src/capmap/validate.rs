@@ -127,23 +127,67 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
 /// shapes 1024 solve 1.000); success when an iterate is collision-free and D puts
 /// it in the bin.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
-    let side = map.arm();
-    let arm = robot.arm(side);
-    let coll = SelfCollision::new(robot, side);
-    let g = map.grid();
-    let (pos_tol, roll_half) = g.half_widths();
-    let dir_half = inscribed_radius(map);
-    let ang_tol = roll_half.min(dir_half);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut s = ArmScratch::new(arm);
-    let mut cs = CollisionScratch::default();
-    let mut jac = Matrix6xX::zeros(arm.dof());
+    let mut solver = BinSolver::new(map, robot);
     let total = map.reachable_bin_count();
-    let planes = CellPlanes::new(g.lattice().directions());
-    let (mut solved, mut from_rep) = (0u64, 0u64);
     for _ in 0..n {
         let b = nth_reachable_bin(map, rng.random_range(0..total));
-        let target = CellTarget::new(g, &planes, b, dir_half, 0.95);
+        solver.solve(b, &mut rng);
+    }
+    solver.outcome()
+}
+
+/// IK into each of `bins` of `map`'s grid for `map`'s arm, as in [`precision`] (the bins need
+/// not be reachable in `map`: its representatives of the bin's voxel and the voxels around it
+/// seed the search where there are any, then 1024 random starts from `seed`). Tells whether bins
+/// one map lacks are reachable all the same, e.g. where two builds disagree.
+pub fn solve_bins(map: &CapabilityMap, robot: &Robot, bins: &[Bin], seed: u64) -> Precision {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut solver = BinSolver::new(map, robot);
+    for &b in bins {
+        solver.solve(b, &mut rng);
+    }
+    solver.outcome()
+}
+
+/// State of [`precision`] and [`solve_bins`]: the arm, scratch and tallies.
+struct BinSolver<'a> {
+    map: &'a CapabilityMap,
+    arm: &'a ArmChain,
+    coll: SelfCollision,
+    s: ArmScratch,
+    cs: CollisionScratch,
+    jac: Matrix6xX<f64>,
+    planes: CellPlanes,
+    dir_half: f64,
+    bins: u64,
+    solved: u64,
+    from_rep: u64,
+}
+
+impl<'a> BinSolver<'a> {
+    fn new(map: &'a CapabilityMap, robot: &'a Robot) -> Self {
+        let arm = robot.arm(map.arm());
+        BinSolver {
+            map,
+            arm,
+            coll: SelfCollision::new(robot, map.arm()),
+            s: ArmScratch::new(arm),
+            cs: CollisionScratch::default(),
+            jac: Matrix6xX::zeros(arm.dof()),
+            planes: CellPlanes::new(map.grid().lattice().directions()),
+            dir_half: inscribed_radius(map),
+            bins: 0,
+            solved: 0,
+            from_rep: 0,
+        }
+    }
+
+    /// IK into bin `b`; random starts from `rng`.
+    fn solve(&mut self, b: Bin, rng: &mut Xoshiro256PlusPlus) -> bool {
+        let (map, arm, g) = (self.map, self.arm, self.map.grid());
+        self.bins += 1;
+        let target = CellTarget::new(g, &self.planes, b, self.dir_half, 0.95);
         let mut seeds: Vec<Vec<f64>> = Vec::new();
         seeds.extend(map.representative(b));
         if let Some(c) = map.compact_id(b.voxel) {
@@ -172,20 +216,26 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
             );
         }
         for (k, q0) in seeds.iter().enumerate() {
-            if into_bin(arm, &coll, &mut s, &mut cs, &mut jac, &target, b, g, q0) {
-                solved += 1;
-                from_rep += (k == 0 && reps > 0) as u64;
-                break;
+            let (s, cs, jac) = (&mut self.s, &mut self.cs, &mut self.jac);
+            if into_bin(arm, &self.coll, s, cs, jac, &target, b, g, q0) {
+                self.solved += 1;
+                self.from_rep += (k == 0 && reps > 0) as u64;
+                return true;
             }
         }
+        false
     }
-    Precision {
-        bins: n,
-        solved,
-        fraction: solved as f64 / n.max(1) as f64,
-        from_representative: from_rep,
-        position_tolerance: pos_tol,
-        angle_tolerance: ang_tol,
+
+    fn outcome(&self) -> Precision {
+        let (pos_tol, roll_half) = self.map.grid().half_widths();
+        Precision {
+            bins: self.bins,
+            solved: self.solved,
+            fraction: self.solved as f64 / self.bins.max(1) as f64,
+            from_representative: self.from_rep,
+            position_tolerance: pos_tol,
+            angle_tolerance: roll_half.min(self.dir_half),
+        }
     }
 }
 
