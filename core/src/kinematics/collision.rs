@@ -3,7 +3,9 @@
 //!
 //! Broad phase: bounding spheres (cheap, rejects most pairs), then bounding capsules (segment
 //! distance: tight for the arms' cylinders and elongated boxes, and exact for capsules and
-//! spheres); narrow phase: parry3d for the rest.
+//! spheres), then one separating axis (the line between the capsule axes' closest points, by the
+//! shapes' support functions: it separates most near misses of boxes and cylinders); narrow
+//! phase: parry3d for the rest.
 
 use super::chain::Frame;
 use super::fk::ArmScratch;
@@ -25,7 +27,55 @@ struct Placed {
     ends: [Vector3<f64>; 2],
     cap_radius: f64,
     exact: bool,
+    /// The shape's support function, where it has a closed form.
+    support: Support,
 }
+
+/// A shape's support function h(d) = max over its points x of x · d, in its own frame, for the
+/// shapes that have a closed form (a separating-axis test before the narrow phase).
+#[derive(Clone, Copy, Debug)]
+enum Support {
+    Ball(f64),
+    /// Segment ends and radius.
+    Capsule(Vector3<f64>, Vector3<f64>, f64),
+    /// Half height (along y, parry's axis) and radius.
+    Cylinder(f64, f64),
+    /// Half extents.
+    Cuboid(Vector3<f64>),
+    None,
+}
+
+impl Support {
+    fn of(shape: &SharedShape) -> Support {
+        let v = |p: parry3d_f64::math::Vector| Vector3::new(p.x, p.y, p.z);
+        if let Some(b) = shape.as_ball() {
+            Support::Ball(b.radius)
+        } else if let Some(c) = shape.as_capsule() {
+            Support::Capsule(v(c.segment.a), v(c.segment.b), c.radius)
+        } else if let Some(c) = shape.as_cylinder() {
+            Support::Cylinder(c.half_height, c.radius)
+        } else if let Some(c) = shape.as_cuboid() {
+            Support::Cuboid(v(c.half_extents))
+        } else {
+            Support::None
+        }
+    }
+
+    /// h(d) for a unit `d` in the shape's frame.
+    #[inline]
+    fn at(&self, d: &Vector3<f64>) -> Option<f64> {
+        Some(match *self {
+            Support::Ball(r) => r,
+            Support::Capsule(a, b, r) => a.dot(d).max(b.dot(d)) + r,
+            Support::Cylinder(h, r) => h * d.y.abs() + r * (d.x * d.x + d.z * d.z).max(0.0).sqrt(),
+            Support::Cuboid(e) => e.x * d.x.abs() + e.y * d.y.abs() + e.z * d.z.abs(),
+            Support::None => return None,
+        })
+    }
+}
+
+/// Margin (m) by which a separating axis must separate: nearer than that, parry decides.
+const SEPARATION_SLACK: f64 = 1e-9;
 
 /// One shape of a pair as placed now: its frame, the shape, its sphere centre and capsule ends
 /// (base frame).
@@ -140,14 +190,15 @@ fn shape_capsule(
     ([sphere.0; 2], sphere.1, false)
 }
 
-/// Squared distance between segments [p1, q1] and [p2, q2] (Ericson, Real-Time Collision
-/// Detection, 5.1.9).
-fn segment_distance2(
+/// The vector from the closest point of segment [p1, q1] to the closest point of [p2, q2]
+/// (Ericson, Real-Time Collision Detection, 5.1.9); its length is the segments' distance.
+#[inline]
+fn segment_gap(
     p1: &Vector3<f64>,
     q1: &Vector3<f64>,
     p2: &Vector3<f64>,
     q2: &Vector3<f64>,
-) -> f64 {
+) -> Vector3<f64> {
     const EPS: f64 = 1e-24;
     let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
     let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
@@ -177,7 +228,16 @@ fn segment_distance2(
             }
         }
     };
-    (p1 + d1 * s - (p2 + d2 * t)).norm_squared()
+    p2 + d2 * t - (p1 + d1 * s)
+}
+
+/// The support function of shape `a` carried by frame `f`, at the unit base-frame direction `d`.
+#[inline]
+fn support(f: &Frame, a: &Placed, d: &Vector3<f64>) -> Option<f64> {
+    // In the frame's coordinates, then the shape's: h(d) = (f ∘ s).p · d + h_s(Rᵀ d).
+    let df = f.r.tr_mul(d);
+    let ds = a.from_shape.r.tr_mul(&df);
+    Some(f.p.dot(d) + a.from_shape.p.dot(&df) + a.support.at(&ds)?)
 }
 
 /// Precomputed collision model of one arm (immutable; share it).
@@ -268,6 +328,7 @@ impl SelfCollision {
                 ends: ends.map(|e| from.p + from.r * e),
                 cap_radius: cap_radius + CAPSULE_SLACK,
                 exact,
+                support: Support::of(&s.shape),
             }
         };
         for s in &robot.shapes {
@@ -418,10 +479,25 @@ impl SelfCollision {
         eb: &[Vector3<f64>; 2],
     ) -> bool {
         let r = a.cap_radius + b.cap_radius;
-        if segment_distance2(&ea[0], &ea[1], &eb[0], &eb[1]) > r * r {
+        let gap = segment_gap(&ea[0], &ea[1], &eb[0], &eb[1]);
+        let d2 = gap.norm_squared();
+        if d2 > r * r {
             return false;
         }
-        (a.exact && b.exact) || self.narrow(fa, a, fb, b)
+        if a.exact && b.exact {
+            return true;
+        }
+        // Separating axis: the line between the capsule axes' closest points. Most pairs whose
+        // capsules overlap are near misses of boxes and cylinders, which it separates.
+        if d2 > 1e-18 {
+            let d = gap / d2.sqrt();
+            if let (Some(ha), Some(hb)) = (support(fa, a, &d), support(fb, b, &-d)) {
+                if ha + hb < -SEPARATION_SLACK {
+                    return false;
+                }
+            }
+        }
+        self.narrow(fa, a, fb, b)
     }
 
     fn narrow(&self, fa: &Frame, a: &Placed, fb: &Frame, b: &Placed) -> bool {
@@ -525,7 +601,7 @@ mod tests {
             if i % 10 == 0 {
                 q1 = p1; // degenerate segment
             }
-            let exact = segment_distance2(&p1, &q1, &p2, &q2);
+            let exact = segment_gap(&p1, &q1, &p2, &q2).norm_squared();
             let mut best = f64::INFINITY;
             let n = 200;
             for a in 0..=n {
@@ -568,7 +644,61 @@ mod tests {
         ms.chain(mm).collect()
     }
 
-    /// The sphere tree and the capsule test only skip pairs parry would find apart: the same
+    /// The closed-form support functions equal parry's support points' projections, for random
+    /// directions and each shape kind (a missing term would make the separating axis lie).
+    #[test]
+    fn support_functions_match_parry() {
+        use parry3d_f64::shape::SupportMap;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(9);
+        let shapes = [
+            SharedShape::cylinder(0.2, 0.05),
+            SharedShape::cylinder(0.03, 0.1),
+            SharedShape::cuboid(0.3, 0.02, 0.05),
+            SharedShape::ball(0.07),
+            SharedShape::capsule(
+                Vector::new(0.1, -0.2, 0.0),
+                Vector::new(0.0, 0.1, 0.3),
+                0.04,
+            ),
+        ];
+        for shape in &shapes {
+            let sup = Support::of(shape);
+            let sm: &dyn SupportMap = if let Some(c) = shape.as_cylinder() {
+                c
+            } else if let Some(c) = shape.as_cuboid() {
+                c
+            } else if let Some(c) = shape.as_ball() {
+                c
+            } else {
+                shape.as_capsule().unwrap()
+            };
+            for _ in 0..1000 {
+                let d = crate::capmap::validate::random_unit(&mut rng);
+                let p = sm.local_support_point(Vector::new(d.x, d.y, d.z));
+                let want = Vector3::new(p.x, p.y, p.z).dot(&d);
+                let got = sup.at(&d).unwrap();
+                assert!(
+                    (got - want).abs() < 1e-12,
+                    "{sup:?} at {d:?}: {got} vs {want}"
+                );
+            }
+        }
+        assert!(matches!(
+            Support::of(
+                &SharedShape::convex_hull(&[
+                    Vector::new(0.0, 0.0, 0.0),
+                    Vector::new(1.0, 0.0, 0.0),
+                    Vector::new(0.0, 1.0, 0.0),
+                    Vector::new(0.0, 0.0, 1.0),
+                ])
+                .unwrap()
+            ),
+            Support::None
+        ));
+    }
+
+    /// The sphere tree, the capsule test and the separating axis only skip pairs parry would
+    /// find apart: the same
     /// verdict as the sphere test + parry alone over every pair, the pair reported is one of the
     /// colliding ones, and the level-wise check agrees, on random configurations of every arm.
     #[test]
