@@ -249,7 +249,8 @@ fn factor_body(
     let j = &j[..6 * n];
     let w2 = w * w;
     for i in 0..n {
-        for k in 0..=i {
+        // (`0..i + 1`, not `0..=i`: an inclusive range keeps the loop from unrolling.)
+        for k in 0..i + 1 {
             let (ci, ck) = (&j[6 * i..6 * i + 6], &j[6 * k..6 * k + 6]);
             let lin = ci[0] * ck[0] + ci[1] * ck[1] + ci[2] * ck[2];
             let ang = ci[3] * ck[3] + ci[4] * ck[4] + ci[5] * ck[5];
