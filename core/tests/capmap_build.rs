@@ -134,7 +134,10 @@ fn mirrored_left_map_agrees_with_a_right_map() {
     // (A map's box is cropped to its reachable voxels: a bin outside it counts as not reached.)
     let solved = |m: &CapabilityMap, bins: &[BinCoords], seed: u64| -> f64 {
         let inside: Vec<_> = bins.iter().filter_map(|&c| m.bin_at(c)).collect();
-        validate::solve_bins(m, &robot, &inside, seed).solved as f64 / bins.len() as f64
+        validate::solve_bins(m, &robot, &inside, seed)
+            .unwrap()
+            .solved as f64
+            / bins.len() as f64
     };
     let mirror_images: Vec<_> = missed.iter().map(|&c| left.mirror_coords(c)).collect();
     let calibration = solved(&right, &missed, 0x50);

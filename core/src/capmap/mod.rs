@@ -97,4 +97,19 @@ pub enum CapmapError {
     },
     #[error("{path}: the file's approach-direction lattice differs from this build's (different trocar version or platform); rebuild it")]
     LatticeMismatch { path: PathBuf },
+    #[error(
+        "bin {bin:?} is outside the map's grid ({voxels} voxels × {orientations} orientations)"
+    )]
+    BinOutsideGrid {
+        bin: Bin,
+        voxels: usize,
+        orientations: usize,
+    },
+    #[error("the map was built for model {map} of robot '{map_robot}', not for model {given} of robot '{given_robot}'")]
+    WrongRobot {
+        map_robot: String,
+        map: String,
+        given_robot: String,
+        given: String,
+    },
 }

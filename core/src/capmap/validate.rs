@@ -9,6 +9,7 @@ use super::boxik::{norm2, CellPlanes, CellTarget};
 use super::grid::Bin;
 use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
+use super::CapmapError;
 use crate::geometry::mirror_y;
 use crate::kinematics::{fk, fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
 use crate::robot::{Robot, Side};
@@ -140,14 +141,62 @@ pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Preci
 /// IK into each of `bins` of `map`'s grid for `map`'s arm, as in [`precision`] (the bins need
 /// not be reachable in `map`: its representatives of the bin's voxel and the voxels around it
 /// seed the search where there are any, then 1024 random starts from `seed`). Tells whether bins
-/// one map lacks are reachable all the same, e.g. where two builds disagree.
-pub fn solve_bins(map: &CapabilityMap, robot: &Robot, bins: &[Bin], seed: u64) -> Precision {
+/// one map lacks are reachable all the same, e.g. where two builds disagree. A bin outside the
+/// map's grid, or a robot other than the map's, is an error (nothing is solved).
+///
+/// ```
+/// # use trocar::capmap::{build, validate, Bin, BuildOptions, CapmapError, GridParams};
+/// # use trocar::robot::{Robot, resolve_robot, Side};
+/// # let Ok(path) = resolve_robot("g1") else { return };
+/// # let robot = Robot::load(&path).unwrap();
+/// # let opts = BuildOptions { grid: GridParams { voxel: 0.1, directions: 12, rolls: 4 }, samples: Some(20_000), ..Default::default() };
+/// let (map, _) = build(&robot, Side::Left, &opts, &|_| {}).unwrap();
+/// let first = validate::nth_reachable_bin(&map, 0);
+/// let out = validate::solve_bins(&map, &robot, &[first], 1).unwrap();
+/// assert_eq!((out.bins, out.solved), (1, 1));
+/// let beyond = Bin { voxel: map.grid().voxel_count() as u32, orientation: 0 };
+/// assert!(matches!(
+///     validate::solve_bins(&map, &robot, &[first, beyond], 1),
+///     Err(CapmapError::BinOutsideGrid { .. })
+/// ));
+/// # let Ok(h1) = resolve_robot("h1") else { return };
+/// let other = Robot::load(&h1).unwrap();
+/// assert!(matches!(
+///     validate::solve_bins(&map, &other, &[first], 1),
+///     Err(CapmapError::WrongRobot { .. })
+/// ));
+/// ```
+pub fn solve_bins(
+    map: &CapabilityMap,
+    robot: &Robot,
+    bins: &[Bin],
+    seed: u64,
+) -> Result<Precision, CapmapError> {
+    if map.meta().model_hash != robot.model_hash || map.meta().robot != robot.name() {
+        return Err(CapmapError::WrongRobot {
+            map_robot: map.meta().robot.clone(),
+            map: map.meta().model_hash.clone(),
+            given_robot: robot.name().to_string(),
+            given: robot.model_hash.clone(),
+        });
+    }
+    let g = map.grid();
+    if let Some(&bin) = bins
+        .iter()
+        .find(|b| b.voxel as usize >= g.voxel_count() || b.orientation as usize >= g.orientations())
+    {
+        return Err(CapmapError::BinOutsideGrid {
+            bin,
+            voxels: g.voxel_count(),
+            orientations: g.orientations(),
+        });
+    }
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut solver = BinSolver::new(map, robot);
     for &b in bins {
         solver.solve(b, &mut rng);
     }
-    solver.outcome()
+    Ok(solver.outcome())
 }
 
 /// State of [`precision`] and [`solve_bins`]: the arm, scratch and tallies.
