@@ -254,6 +254,9 @@ pub struct SelfCollision {
     /// by the highest segment they depend on; `*_start[l]..*_start[l + 1]` is level `l`.
     by_level_moving: Vec<u32>,
     by_level_mm: Vec<(u32, u32)>,
+    /// The squared bounding-sphere radius sums of `pairs_mm` and `by_level_mm`, pair by pair.
+    pairs_mm_r2: Vec<f64>,
+    by_level_mm_r2: Vec<f64>,
     moving_start: Vec<usize>,
     mm_start: Vec<usize>,
     /// Bounding-sphere tree over the static shapes (depth-first, with skip links), and which
@@ -380,6 +383,16 @@ impl SelfCollision {
         }
         let (by_level_mm, mm_start) =
             group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
+        let r2 = |pairs: &[(u32, u32)]| -> Vec<f64> {
+            pairs
+                .iter()
+                .map(|&(a, b)| {
+                    let r = moving[a as usize].radius + moving[b as usize].radius;
+                    r * r
+                })
+                .collect()
+        };
+        let (pairs_mm_r2, by_level_mm_r2) = (r2(&pairs_mm), r2(&by_level_mm));
         SelfCollision {
             side,
             seg,
@@ -387,6 +400,8 @@ impl SelfCollision {
             statics,
             pairs_ms,
             pairs_mm,
+            pairs_mm_r2,
+            by_level_mm_r2,
             by_level_moving,
             by_level_mm,
             moving_start,
@@ -452,8 +467,9 @@ impl SelfCollision {
     }
 
     /// Sphere test, then the capsule test and parry ([`Self::pair`]), or parry alone without
-    /// `capsules` (the reference the capsule test must match).
-    #[inline]
+    /// `capsules` (the reference the capsule test must match; the checks inline the sphere test
+    /// in [`Self::moving_pair_hit`] and the static tree).
+    #[cfg(test)]
     fn hit(&self, a: PairSide, b: PairSide, capsules: bool) -> bool {
         let r = a.1.radius + b.1.radius;
         if (a.2 - b.2).norm_squared() > r * r {
@@ -533,16 +549,14 @@ impl SelfCollision {
                 return true;
             }
         }
-        for &(a, b) in &self.by_level_mm[self.mm_start[level]..self.mm_start[level + 1]] {
-            if self.hit(
-                self.moving_side(fk, cs, a),
-                self.moving_side(fk, cs, b),
-                true,
-            ) {
-                return true;
-            }
-        }
-        false
+        let span = self.mm_start[level]..self.mm_start[level + 1];
+        self.moving_pair_hit(
+            fk,
+            cs,
+            &self.by_level_mm[span.clone()],
+            &self.by_level_mm_r2[span],
+        )
+        .is_some()
     }
 
     /// A colliding (link, link) pair, None when the configuration is collision-free: the first
@@ -565,14 +579,29 @@ impl SelfCollision {
                 return Some((m.link, s.link));
             }
         }
-        for &(a, b) in &self.pairs_mm {
-            if self.hit(
-                self.moving_side(fk, cs, a),
-                self.moving_side(fk, cs, b),
-                true,
-            ) {
-                let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
-                return Some((ma.link, mb.link));
+        let (a, b) = self.moving_pair_hit(fk, cs, &self.pairs_mm, &self.pairs_mm_r2)?;
+        let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
+        Some((ma.link, mb.link))
+    }
+
+    /// The first of the (moving, moving) `pairs` that collides: the sphere test on the centres
+    /// and the pairs' squared radius sums `r2` (as [`Self::hit`] would), then [`Self::pair`].
+    #[inline]
+    fn moving_pair_hit(
+        &self,
+        fk: &ArmScratch,
+        cs: &CollisionScratch,
+        pairs: &[(u32, u32)],
+        r2: &[f64],
+    ) -> Option<(u32, u32)> {
+        let c = &cs.centers[..self.moving.len()];
+        for (&(a, b), &r2) in pairs.iter().zip(r2) {
+            if (c[a as usize] - c[b as usize]).norm_squared() > r2 {
+                continue;
+            }
+            let (sa, sb) = (self.moving_side(fk, cs, a), self.moving_side(fk, cs, b));
+            if self.pair(sa.0, sa.1, sa.3, sb.0, sb.1, sb.3) {
+                return Some((a, b));
             }
         }
         None
