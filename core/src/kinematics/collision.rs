@@ -77,15 +77,10 @@ impl Support {
 /// Margin (m) by which a separating axis must separate: nearer than that, parry decides.
 const SEPARATION_SLACK: f64 = 1e-9;
 
-/// One shape of a pair as placed now: its frame, the shape, its sphere centre and capsule ends
-/// (base frame).
+/// One shape of a pair as placed now: its frame and the shape, and its sphere centre (base
+/// frame).
 #[derive(Clone, Copy)]
-struct PairSide<'a>(
-    &'a Frame,
-    &'a Placed,
-    &'a Vector3<f64>,
-    &'a [Vector3<f64>; 2],
-);
+struct PairSide<'a>(&'a Frame, &'a Placed, &'a Vector3<f64>);
 
 /// A node of the static shapes' bounding-sphere tree: its sphere, the index after its subtree
 /// (where the walk goes when the sphere is missed), and the static shape of a leaf.
@@ -269,9 +264,9 @@ pub struct SelfCollision {
 /// Per-thread buffers of [`SelfCollision::check`].
 #[derive(Debug, Clone, Default)]
 pub struct CollisionScratch {
+    /// Bounding-sphere centres of the moving shapes in the base frame (the capsule ends are
+    /// placed only for the few pairs whose spheres meet).
     centers: Vec<Vector3<f64>>,
-    /// Bounding-capsule ends of the moving shapes in the base frame.
-    ends: Vec<[Vector3<f64>; 2]>,
 }
 
 fn to_pose(f: &Frame) -> Pose {
@@ -417,7 +412,7 @@ impl SelfCollision {
         (self.pairs_ms.len(), self.pairs_mm.len())
     }
 
-    /// Moving shape `a` as placed by `fk` (centre and capsule ends current in `cs`).
+    /// Moving shape `a` as placed by `fk` (its centre current in `cs`).
     #[inline]
     fn moving_side<'a>(
         &'a self,
@@ -426,19 +421,14 @@ impl SelfCollision {
         a: u32,
     ) -> PairSide<'a> {
         let a = a as usize;
-        PairSide(
-            &fk.frames[self.seg[a]],
-            &self.moving[a],
-            &cs.centers[a],
-            &cs.ends[a],
-        )
+        PairSide(&fk.frames[self.seg[a]], &self.moving[a], &cs.centers[a])
     }
 
     /// Static shape `b` (base frame).
     #[inline]
     fn static_side(&self, b: u32) -> PairSide<'_> {
         let s = &self.statics[b as usize];
-        PairSide(&Frame::IDENTITY, s, &s.center, &s.ends)
+        PairSide(&Frame::IDENTITY, s, &s.center)
     }
 
     /// The first static shape (in tree order) that moving shape `a` collides with: the walk skips
@@ -457,7 +447,7 @@ impl SelfCollision {
             }
             if n.leaf != INNER && row[n.leaf as usize] {
                 let b = self.static_side(n.leaf);
-                if self.pair(ma.0, ma.1, ma.3, b.0, b.1, b.3) {
+                if self.pair(ma.0, ma.1, b.0, b.1) {
                     return Some(n.leaf);
                 }
             }
@@ -476,24 +466,20 @@ impl SelfCollision {
             return false;
         }
         if capsules {
-            self.pair(a.0, a.1, a.3, b.0, b.1, b.3)
+            self.pair(a.0, a.1, b.0, b.1)
         } else {
             self.narrow(a.0, a.1, b.0, b.1)
         }
     }
 
-    /// Capsule test, then (unless both capsules are exact) parry; `ea`, `eb` are the capsule
-    /// ends in the base frame.
+    /// Capsule test (the ends placed by the shapes' frames `fa`, `fb`), then (unless both
+    /// capsules are exact) the separating axis, then parry.
     #[inline]
-    fn pair(
-        &self,
-        fa: &Frame,
-        a: &Placed,
-        ea: &[Vector3<f64>; 2],
-        fb: &Frame,
-        b: &Placed,
-        eb: &[Vector3<f64>; 2],
-    ) -> bool {
+    fn pair(&self, fa: &Frame, a: &Placed, fb: &Frame, b: &Placed) -> bool {
+        let (ea, eb) = (
+            a.ends.map(|e| fa.p + fa.r * e),
+            b.ends.map(|e| fb.p + fb.r * e),
+        );
         let r = a.cap_radius + b.cap_radius;
         let gap = segment_gap(&ea[0], &ea[1], &eb[0], &eb[1]);
         let d2 = gap.norm_squared();
@@ -538,13 +524,11 @@ impl SelfCollision {
     pub fn check_level(&self, fk: &ArmScratch, cs: &mut CollisionScratch, level: usize) -> bool {
         if cs.centers.len() != self.moving.len() {
             cs.centers.resize(self.moving.len(), Vector3::zeros());
-            cs.ends.resize(self.moving.len(), [Vector3::zeros(); 2]);
         }
         let f = &fk.frames[level];
         for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
             let mv = &self.moving[m as usize];
             cs.centers[m as usize] = f.p + f.r * mv.center;
-            cs.ends[m as usize] = mv.ends.map(|e| f.p + f.r * e);
             if self.against_statics(fk, cs, m).is_some() {
                 return true;
             }
@@ -567,11 +551,9 @@ impl SelfCollision {
         cs: &mut CollisionScratch,
     ) -> Option<(usize, usize)> {
         cs.centers.clear();
-        cs.ends.clear();
         for (m, &k) in self.moving.iter().zip(&self.seg) {
             let f = &fk.frames[k];
             cs.centers.push(f.p + f.r * m.center);
-            cs.ends.push(m.ends.map(|e| f.p + f.r * e));
         }
         for a in 0..self.moving.len() as u32 {
             if let Some(b) = self.against_statics(fk, cs, a) {
@@ -600,7 +582,7 @@ impl SelfCollision {
                 continue;
             }
             let (sa, sb) = (self.moving_side(fk, cs, a), self.moving_side(fk, cs, b));
-            if self.pair(sa.0, sa.1, sa.3, sb.0, sb.1, sb.3) {
+            if self.pair(sa.0, sa.1, sb.0, sb.1) {
                 return Some((a, b));
             }
         }
