@@ -123,8 +123,7 @@ fn mirrored_left_map_agrees_with_a_right_map() {
     // would claim bins the right arm cannot reach), and the mirror images of the direct map's
     // own bins by left-arm IK as often (the arms are mirror images). Measured: 164, 155 and 162
     // of 200; the IK misses about a fifth of bins this rare, which its starts seldom lead into.
-    let spread = |d: Vec<BinCoords>| -> Vec<BinCoords> {
-        let mut d = d;
+    let spread = |mut d: Vec<BinCoords>| -> Vec<BinCoords> {
         d.sort();
         let step = (d.len() / 200).max(1);
         d.into_iter().step_by(step).take(200).collect()

@@ -232,8 +232,8 @@ impl<'a> BinSolver<'a> {
         }
     }
 
-    /// IK into bin `b`; random starts from `rng`.
-    fn solve(&mut self, b: Bin, rng: &mut Xoshiro256PlusPlus) -> bool {
+    /// IK into bin `b` (tallied); random starts from `rng`.
+    fn solve(&mut self, b: Bin, rng: &mut Xoshiro256PlusPlus) {
         let (map, arm, g) = (self.map, self.arm, self.map.grid());
         self.bins += 1;
         let target = CellTarget::new(g, &self.planes, b, self.dir_half, 0.95);
@@ -269,10 +269,9 @@ impl<'a> BinSolver<'a> {
             if into_bin(arm, &self.coll, s, cs, jac, &target, b, g, q0) {
                 self.solved += 1;
                 self.from_rep += (k == 0 && reps > 0) as u64;
-                return true;
+                return;
             }
         }
-        false
     }
 
     fn outcome(&self) -> Precision {

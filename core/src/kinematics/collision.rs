@@ -457,8 +457,8 @@ impl SelfCollision {
     }
 
     /// Sphere test, then the capsule test and parry ([`Self::pair`]), or parry alone without
-    /// `capsules` (the reference the capsule test must match; the checks inline the sphere test
-    /// in [`Self::moving_pair_hit`] and the static tree).
+    /// `capsules` (the reference the capsule test must match; the checks themselves do the
+    /// sphere test in `moving_pair_hit` and the static tree's walk).
     #[cfg(test)]
     fn hit(&self, a: PairSide, b: PairSide, capsules: bool) -> bool {
         let r = a.1.radius + b.1.radius;
@@ -567,7 +567,7 @@ impl SelfCollision {
     }
 
     /// The first of the (moving, moving) `pairs` that collides: the sphere test on the centres
-    /// and the pairs' squared radius sums `r2` (as [`Self::hit`] would), then [`Self::pair`].
+    /// and the pairs' squared radius sums `r2`, then [`Self::pair`].
     #[inline]
     fn moving_pair_hit(
         &self,
