@@ -1,6 +1,6 @@
 //! Small pose helpers shared by every module: RPY, quaternion parsing (x, y, z, w) and checks.
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 /// Rotation `Rz(yaw) * Ry(pitch) * Rx(roll)` (URDF convention).
 pub fn rot_rpy(roll: f64, pitch: f64, yaw: f64) -> UnitQuaternion<f64> {
@@ -92,6 +92,24 @@ pub fn mirror_y(t: &Isometry3<f64>) -> Isometry3<f64> {
         Translation3::new(v.x, -v.y, v.z),
         UnitQuaternion::new_unchecked(Quaternion::new(q.w, -q.i, q.j, -q.k)),
     )
+}
+
+/// S·R·S with S = diag(1, −1, 1): the rotation part of [`mirror_y`] on a matrix.
+///
+/// ```
+/// let r = trocar::geometry::rot_rpy(0.3, -0.2, 0.5).to_rotation_matrix().into_inner();
+/// let m = trocar::geometry::mirror_rot(&r);
+/// let s = nalgebra::Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, -1.0, 1.0));
+/// assert!((m - s * r * s).norm() < 1e-15);
+/// ```
+#[inline]
+pub fn mirror_rot(r: &Matrix3<f64>) -> Matrix3<f64> {
+    let mut m = *r;
+    m[(0, 1)] = -m[(0, 1)];
+    m[(1, 0)] = -m[(1, 0)];
+    m[(1, 2)] = -m[(1, 2)];
+    m[(2, 1)] = -m[(2, 1)];
+    m
 }
 
 /// Unit x axis of a pose's rotation (the shaft axis for tool frames).

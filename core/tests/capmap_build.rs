@@ -163,6 +163,85 @@ fn mirrored_left_map_agrees_with_a_right_map() {
     assert!(sound >= 0.99, "confirmed {sound}");
 }
 
+/// Common random numbers: the right arm built from the mirror images of the left arm's draws
+/// (same seed, `mirrored_draws`). Sampling noise then cancels. With uniform sampling alone (the
+/// reference's method) the mirrored left map and the direct right map agree on 0.9987 of the bins
+/// either calls reachable (target 0.99): what differs is G1's own asymmetry (its shoulders 10 µm
+/// apart from mirror images) and floating point at bin edges. Built to convergence they agree
+/// on 0.982 (independent draws: 0.953): the completion's flood fill takes its seeds in bin
+/// order, which the reflection does not preserve, so its path differs. Controls: the left map
+/// unreflected, and reflected but with its roll bins kept (a plausible bug), must not agree.
+#[test]
+fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
+    let Some(robot) = project_robot("g1") else {
+        return;
+    };
+    let coords = |m: &CapabilityMap| -> HashSet<BinCoords> {
+        m.reachable_bins().map(|(b, _)| m.bin_coords(b)).collect()
+    };
+    let jaccard = |a: &HashSet<BinCoords>, b: &HashSet<BinCoords>| {
+        a.intersection(b).count() as f64 / a.union(b).count() as f64
+    };
+    for (what, o, target) in [
+        (
+            "uniform",
+            BuildOptions {
+                frontier: None,
+                ..coarse(4_000_000)
+            },
+            0.99,
+        ),
+        (
+            "converged",
+            BuildOptions {
+                samples: None,
+                ..coarse(0)
+            },
+            0.97,
+        ),
+    ] {
+        let left = map(&robot, Side::Left, &o);
+        let mirrored_draws = BuildOptions {
+            mirrored_draws: true,
+            ..o.clone()
+        };
+        let (right, rr) = build(&robot, Side::Right, &mirrored_draws, &|_| {}).unwrap();
+        assert!(right.meta().mirrored_draws && !left.meta().mirrored_draws);
+        let mirrored: HashSet<_> = MirroredMap::new(&left)
+            .reachable_bins()
+            .map(|(c, _)| c)
+            .collect();
+        let direct = coords(&right);
+        let agree = jaccard(&mirrored, &direct);
+        // Controls: the right map against the left map unreflected, and against a reflection
+        // that keeps the roll bin (a plausible bug).
+        let unreflected = jaccard(&coords(&left), &direct);
+        let roll_kept: HashSet<_> = mirrored
+            .iter()
+            .map(|c| {
+                let m = left.mirror_coords(*c);
+                BinCoords { roll: m.roll, ..*c }
+            })
+            .collect();
+        let wrong_roll = jaccard(&roll_kept, &direct);
+        eprintln!(
+            "g1 mirror, common draws, {what}: {} mirrored, {} direct ({} samples), agreement \
+             {agree:.5}; unreflected {unreflected:.3}, rolls unmirrored {wrong_roll:.3}",
+            mirrored.len(),
+            direct.len(),
+            rr.samples
+        );
+        assert!(
+            agree >= target,
+            "{what}: agreement {agree} (target {target})"
+        );
+        assert!(
+            unreflected < 0.9 && wrong_roll < 0.9,
+            "{what}: the controls {unreflected} and {wrong_roll} must not agree"
+        );
+    }
+}
+
 /// Regression (completion capped at two attempts per bin, aiming at 70 % of the box): the
 /// doubling after the completion phase still found 2–5 % more bins, so builds took 3–4 stages.
 /// Now the phase leaves under 1 % to the next doubling of all configurations evaluated.

@@ -11,7 +11,7 @@ use trocar::placement::mount::{MountOptions, MountSet};
 use trocar::placement::vote::{
     vote, vote_plain, vote_with, voters, RunTable, ScoreMatrix, VoteInput, Weighting,
 };
-use trocar::robot::Side;
+use trocar::robot::{resolve_robot, Side};
 use trocar::task::base_region::BaseRegion;
 use trocar::task::procedure::Procedure;
 
@@ -141,5 +141,38 @@ proptest! {
         let (m, nl, nr, score) = decode_bimanual(&hl, &hr);
         prop_assert_eq!(score, brute(&hl, &hr));
         prop_assert_eq!(score, hl.get(m, nl) as u64 + hr.get(m, nr) as u64);
+    }
+}
+
+/// The mirrored arm gets the stored arm's representative configurations as IK seeds, reflected
+/// joint by joint: each lands in the voxel it represents. Regression: G1's arms, mirror images
+/// only to 10 µm, were not recognised as such, and its right arm got no map seeds at all.
+#[test]
+fn mirrored_arm_gets_reflected_seeds() {
+    use trocar::kinematics::{fk_all, ArmScratch};
+    for name in ["g1", "h1", "h1_2"] {
+        if resolve_robot(name).is_err() {
+            continue;
+        }
+        let m = model(name);
+        let right = &m.arms[1];
+        assert!(right.mirrored, "{name}");
+        let chain = m.robot.arm(Side::Right);
+        let mut s = ArmScratch::new(chain);
+        let (mut seeds, mut inside) = (0, 0);
+        for c in (0..right.map.reachable_voxel_count()).step_by(7).take(200) {
+            for q in right.voxel_representatives(c) {
+                seeds += 1;
+                let f = fk_all(chain, &mut s, &q);
+                inside += (right.compact_voxel(&f.p) == Some(c)) as usize;
+            }
+        }
+        eprintln!("{name}: {inside} of {seeds} reflected seeds in their voxel");
+        assert!(seeds >= 200, "{name}: {seeds} seeds");
+        // (Representatives are quantized to 16 bits per joint: a few land a hair outside.)
+        assert!(
+            inside as f64 >= 0.95 * seeds as f64,
+            "{name}: {inside}/{seeds}"
+        );
     }
 }

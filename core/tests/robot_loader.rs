@@ -148,3 +148,110 @@ fn model_hash_follows_the_kinematics_only() {
     assert_ne!(nominal, yaml);
     assert_ne!(load(&nominal), h0);
 }
+
+/// Each project robot's arms are mirror images (signs found both ways, FK verified at random
+/// configurations), and a model made asymmetric by a millimetre is not. Regression: with a 1 µm
+/// tolerance G1 (shoulders at y = 0.10022 and −0.10021 m) was refused, so placement's mirrored
+/// right arm got no IK seeds from the stored left map.
+#[test]
+fn project_arms_are_mirror_images() {
+    use nalgebra::Vector3;
+    use trocar::kinematics::{fk_all, ArmScratch};
+    use trocar::robot::{Robot, Side, MIRROR_TOLERANCE};
+    for name in ["g1", "h1", "h1_2"] {
+        let Ok(path) = trocar::robot::resolve_robot(name) else {
+            eprintln!("skipped: robots/{name} not present");
+            continue;
+        };
+        let robot = Robot::load(&path).unwrap();
+        let s = robot
+            .mirror_signs(Side::Left)
+            .unwrap_or_else(|| panic!("{name}: arms not found mirror images"));
+        assert_eq!(robot.mirror_signs(Side::Right).as_ref(), Some(&s), "{name}");
+        let (l, r) = (robot.arm(Side::Left), robot.arm(Side::Right));
+        let (mut sl, mut sr) = (ArmScratch::new(l), ArmScratch::new(r));
+        let mut worst: f64 = 0.0;
+        for k in 0..200u64 {
+            let q: Vec<f64> = (0..l.dof())
+                .map(|j| {
+                    let u = ((k * 7919 + j as u64 * 104_729) % 1000) as f64 / 1000.0;
+                    l.lower[j] + (l.upper[j] - l.lower[j]) * u
+                })
+                .collect();
+            let qr: Vec<f64> = q.iter().zip(&s).map(|(a, b)| a * b).collect();
+            let (fl, fr) = (fk_all(l, &mut sl, &q), fk_all(r, &mut sr, &qr));
+            let m = trocar::geometry::mirror_rot(&fl.r);
+            let p = Vector3::new(fl.p.x, -fl.p.y, fl.p.z);
+            worst = worst.max((p - fr.p).norm()).max((m - fr.r).norm());
+        }
+        eprintln!("{name}: mirror signs {s:?}, worst FK mismatch {worst:.2e}");
+        assert!(worst < MIRROR_TOLERANCE, "{name}: {worst}");
+    }
+    // One millimetre off at the right elbow: not mirror images.
+    let Ok(path) = trocar::robot::resolve_robot("g1") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let yaml = std::fs::read_to_string(&path).unwrap();
+    let urdf = std::fs::read_to_string(path.parent().unwrap().join("g1.urdf")).unwrap();
+    let moved = urdf.replacen(
+        r#"<origin xyz="0.015783 0 -0.080518" rpy="0 0 0"/>"#,
+        r#"<origin xyz="0.015783 0 -0.081518" rpy="0 0 0"/>"#,
+        2,
+    );
+    let one = urdf.replacen(
+        r#"<origin xyz="0.015783 0 -0.080518" rpy="0 0 0"/>"#,
+        r#"<origin xyz="0.015783 0 -0.081518" rpy="0 0 0"/>"#,
+        1,
+    );
+    assert_ne!(moved, urdf);
+    // And one limit of the right shoulder roll changed: mirror kinematics, but not mirror draws.
+    let limit = urdf.replacen(r#"lower="-2.2515""#, r#"lower="-2.2""#, 1);
+    assert_ne!(limit, urdf);
+    let small = trocar::capmap::BuildOptions {
+        grid: trocar::capmap::GridParams {
+            voxel: 0.1,
+            directions: 12,
+            rolls: 4,
+        },
+        samples: Some(10_000),
+        frontier: None,
+        mirrored_draws: true,
+        ..Default::default()
+    };
+    for (text, refusal) in [
+        (&urdf, None),
+        (&one, Some("(kinematics)")),
+        (
+            &limit,
+            Some("joint 1: limits [-2.2, 1.5882] against the reflected [-2.2515, 1.5882]"),
+        ),
+    ] {
+        std::fs::write(dir.path().join("g1.urdf"), text).unwrap();
+        std::fs::write(dir.path().join("robot.yaml"), &yaml).unwrap();
+        let robot = Robot::load(&dir.path().join("robot.yaml")).unwrap();
+        let r = trocar::capmap::build(&robot, Side::Right, &small, &|_| {});
+        match (r, refusal) {
+            (Ok(_), None) => {}
+            (Err(e), Some(why)) => {
+                let text = e.to_string();
+                assert!(
+                    text.contains("not the mirror image of the left arm") && text.contains(why),
+                    "{text}"
+                );
+            }
+            (r, why) => panic!("expected refusal {why:?}, got {:?}", r.map(|(_, rep)| rep)),
+        }
+    }
+    for (text, symmetric) in [(moved, true), (one, false)] {
+        std::fs::write(dir.path().join("g1.urdf"), &text).unwrap();
+        std::fs::write(dir.path().join("robot.yaml"), &yaml).unwrap();
+        let robot = Robot::load(&dir.path().join("robot.yaml")).unwrap();
+        assert_eq!(
+            robot.mirror_signs(Side::Left).is_some(),
+            symmetric,
+            "elbows moved on {} side(s)",
+            if symmetric { "both" } else { "one" }
+        );
+    }
+}

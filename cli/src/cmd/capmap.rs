@@ -80,6 +80,10 @@ pub struct BuildArgs {
     growth: f64,
     #[command(flatten)]
     frontier: FrontierArgs,
+    /// Draw the other arm's configurations and reflect them into this arm (with the same seed,
+    /// the mirror images of the other arm's build's samples: for checking the mirror).
+    #[arg(long)]
+    mirrored_draws: bool,
     #[arg(long)]
     json: bool,
 }
@@ -255,6 +259,10 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
         a.growth,
         a.frontier.frontier(),
     )?;
+    let opts = BuildOptions {
+        mirrored_draws: a.mirrored_draws,
+        ..opts
+    };
     // Refuse a bad grid before announcing the build.
     opts.grid.validate()?;
     let path = a

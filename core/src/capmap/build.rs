@@ -110,6 +110,12 @@ pub struct BuildOptions {
     /// Completion phase (adaptive sampling around configurations that reached new bins);
     /// None: the initial sampler throughout.
     pub frontier: Option<Frontier>,
+    /// Draw the initial sampler's configurations for the other arm and reflect them into this one
+    /// (joint signs of [`Robot::mirror_signs`]): with the same seed, a right-arm build then
+    /// samples the mirror images of a left-arm build's samples (common random numbers), so the
+    /// two maps differ only where the model, the reflection or the completion's path does —
+    /// not by sampling noise. Refused when the arms are not mirror images (kinematics or limits).
+    pub mirrored_draws: bool,
 }
 
 /// The completion phase of a build (see the module documentation).
@@ -153,6 +159,7 @@ impl Default for BuildOptions {
             max_samples: 1 << 34,
             max_memory: 12 << 30,
             frontier: Some(Frontier::default()),
+            mirrored_draws: false,
         }
     }
 }
@@ -166,7 +173,7 @@ impl BuildOptions {
     /// which names the cache file on its own, and the memory limit), with [`BUILD_REVISION`].
     pub fn settings_key(&self) -> String {
         use sha2::{Digest, Sha256};
-        let text = serde_json::json!({
+        let mut text = serde_json::json!({
             "revision": BUILD_REVISION,
             "sampler": self.sampler,
             "seed": self.seed,
@@ -175,8 +182,12 @@ impl BuildOptions {
             "first_checkpoint": self.first_checkpoint,
             "max_samples": self.max_samples,
             "frontier": self.frontier,
-        })
-        .to_string();
+        });
+        // (Only when set, so that the keys of maps cached before the option stay valid.)
+        if self.mirrored_draws {
+            text["mirrored_draws"] = true.into();
+        }
+        let text = text.to_string();
         // (Hex like the model hash's, cut to 8 digits.)
         format!("{:x}", Sha256::digest(text.as_bytes()))[..8].to_string()
     }
@@ -310,6 +321,9 @@ fn unit_f64(rng: &mut Xoshiro256PlusPlus) -> f64 {
 /// Immutable build context shared by the workers.
 struct Ctx<'a> {
     arm: &'a ArmChain,
+    /// The initial sampler draws joint `j` in `[lower[j], upper[j]]` and multiplies it by
+    /// `sign[j]`: this arm's limits and +1, or the other arm's and its mirror signs.
+    draw: Draw,
     coll: &'a SelfCollision,
     grid: &'a Grid,
     seed: u64,
@@ -354,6 +368,71 @@ impl Ctx<'_> {
             use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
             _mm_prefetch::<_MM_HINT_T0>(self.reached.as_ptr().add(bin / 64) as *const i8);
             _mm_prefetch::<_MM_HINT_T0>(self.tries.as_ptr().add(bin) as *const i8);
+        }
+    }
+}
+
+/// The joint intervals the initial sampler draws from, and the signs that take a draw into the
+/// built arm's joint space.
+struct Draw {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    /// None: this arm's own draws.
+    sign: Option<Vec<f64>>,
+}
+
+impl Draw {
+    /// Draws of `side`'s own joints, or (`mirrored`) of the other arm's reflected into `side`'s.
+    fn new(robot: &Robot, side: Side, mirrored: bool) -> Result<Draw, CapmapError> {
+        let arm = robot.arm(side);
+        if !mirrored {
+            return Ok(Draw {
+                lower: arm.lower.clone(),
+                upper: arm.upper.clone(),
+                sign: None,
+            });
+        }
+        let from = side.other();
+        let other = robot.arm(from);
+        let not_mirror = |why: String| {
+            CapmapError::BadOptions(format!(
+                "mirrored draws: the {side} arm of {} is not the mirror image of the {from} arm ({why})",
+                robot.name()
+            ))
+        };
+        let sign = robot
+            .mirror_signs(from)
+            .ok_or_else(|| not_mirror("kinematics".into()))?;
+        for (j, &sj) in sign.iter().enumerate() {
+            let (a, b) = (sj * other.lower[j], sj * other.upper[j]);
+            let (lo, hi) = (a.min(b), a.max(b));
+            if (lo - arm.lower[j]).abs() > 1e-9 || (hi - arm.upper[j]).abs() > 1e-9 {
+                return Err(not_mirror(format!(
+                    "joint {j}: limits [{}, {}] against the reflected [{lo}, {hi}]",
+                    arm.lower[j], arm.upper[j]
+                )));
+            }
+        }
+        Ok(Draw {
+            lower: other.lower.clone(),
+            upper: other.upper.clone(),
+            sign: Some(sign),
+        })
+    }
+
+    /// Joint `j`'s value at fraction `u` of its drawn interval.
+    #[inline]
+    fn at(&self, arm: &ArmChain, j: usize, u: f64) -> f64 {
+        self.to_arm(arm, j, self.lower[j] + (self.upper[j] - self.lower[j]) * u)
+    }
+
+    /// A drawn value `v` of joint `j` in `arm`'s joint space: reflected, and clamped into the
+    /// limits (a reflected draw may round outside them by an ulp).
+    #[inline]
+    fn to_arm(&self, arm: &ArmChain, j: usize, v: f64) -> f64 {
+        match &self.sign {
+            None => v,
+            Some(s) => (s[j] * v).clamp(arm.lower[j], arm.upper[j]),
         }
     }
 }
@@ -574,7 +653,7 @@ impl Acc {
         let arm = ctx.arm;
         for id in start..stop {
             for j in 0..arm.dof() {
-                self.q[j] = arm.lower[j] + (arm.upper[j] - arm.lower[j]) * unit_f64(&mut rng);
+                self.q[j] = ctx.draw.at(arm, j, unit_f64(&mut rng));
             }
             let f = fk_all(arm, &mut self.fk, &self.q);
             self.samples += 1;
@@ -725,10 +804,11 @@ impl Acc {
         for j in 0..arm.dof() {
             let shift = unit_f64(&mut rng);
             let n = ctx.n[j];
-            let step = (arm.upper[j] - arm.lower[j]) / n as f64;
+            let (lower, upper) = (ctx.draw.lower[j], ctx.draw.upper[j]);
+            let step = (upper - lower) / n as f64;
             self.sc[j].clear();
             for t in 0..n {
-                let q = arm.lower[j] + (t as f64 + shift) * step;
+                let q = ctx.draw.to_arm(arm, j, lower + (t as f64 + shift) * step);
                 let (s, c) = q.sin_cos();
                 self.sc[j].push((q, s, c));
             }
@@ -1050,6 +1130,7 @@ pub fn build(
     let nbr_roll = neighbour_rolls(&grid, &dir_nbrs);
     let ctx = Ctx {
         arm,
+        draw: Draw::new(robot, side, opts.mirrored_draws)?,
         coll: &coll,
         grid: &grid,
         seed: opts.seed,
@@ -1225,6 +1306,7 @@ pub fn build(
         joint_upper: arm.upper.clone(),
         sampler: opts.sampler.name().to_string(),
         seed: opts.seed,
+        mirrored_draws: opts.mirrored_draws,
         samples: acc.samples,
         collision_free: acc.free,
         converged,

@@ -83,6 +83,10 @@ pub struct MapMeta {
     /// "stratified" or "random".
     pub sampler: String,
     pub seed: u64,
+    /// Whether the sampler drew the other arm's configurations and reflected them (see
+    /// [`super::BuildOptions::mirrored_draws`]). Written only when set.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored_draws: bool,
     /// Sampled configurations (including those rejected for self-collision).
     pub samples: u64,
     /// Of which collision-free.

@@ -37,7 +37,7 @@ pub mod targets;
 pub mod vote;
 
 use crate::capmap::{Bin, CapabilityMap, CapmapError};
-use crate::kinematics::{fk_all, ArmChain, ArmScratch, Frame, SelfCollision};
+use crate::kinematics::{ArmChain, Frame, SelfCollision};
 use crate::robot::{Robot, RobotError, Side};
 use crate::task::TaskError;
 use nalgebra::{Matrix3, Vector3};
@@ -90,16 +90,7 @@ impl PlacementError {
     }
 }
 
-/// S·R·S with S = diag(1, −1, 1).
-#[inline]
-pub fn mirror_rot(r: &Matrix3<f64>) -> Matrix3<f64> {
-    let mut m = *r;
-    m[(0, 1)] = -m[(0, 1)];
-    m[(1, 0)] = -m[(1, 0)];
-    m[(1, 2)] = -m[(1, 2)];
-    m[(2, 1)] = -m[(2, 1)];
-    m
-}
+pub use crate::geometry::mirror_rot;
 
 /// Rz(ψ)ᵀ · R for `(s, c) = sin_cos(ψ)`: a world rotation seen from an upright base with yaw ψ.
 #[inline]
@@ -199,7 +190,7 @@ impl ArmModel {
         }
         let mirrored = map.arm() != side;
         let q_signs = if mirrored {
-            mirror_signs(robot, map.arm())
+            robot.mirror_signs(map.arm())
         } else {
             None
         };
@@ -329,56 +320,6 @@ impl ArmModel {
     pub fn reach_bound(&self) -> f64 {
         self.chain.reach_bound()
     }
-}
-
-/// Joint signs s with FK_this(s ⊙ q) = S · FK_stored(q) · S for the arm mirrored from `stored`, found
-/// joint by joint and verified at random configurations; None when the arms are not mirror images.
-fn mirror_signs(robot: &Robot, stored: Side) -> Option<Vec<f64>> {
-    let a = robot.arm(stored);
-    let b = robot.arm(stored.other());
-    if a.dof() != b.dof() {
-        return None;
-    }
-    let n = a.dof();
-    let (mut sa, mut sb) = (ArmScratch::new(a), ArmScratch::new(b));
-    let close = |fa: &Frame, fb: &Frame| {
-        let m = Frame {
-            r: mirror_rot(&fa.r),
-            p: Vector3::new(fa.p.x, -fa.p.y, fa.p.z),
-        };
-        (m.p - fb.p).norm() < 1e-6 && (m.r - fb.r).norm() < 1e-6
-    };
-    let mut signs = vec![1.0; n];
-    for i in 0..n {
-        let mut q = vec![0.0; n];
-        q[i] = 0.37f64.clamp(a.lower[i], a.upper[i]);
-        if q[i] == 0.0 {
-            q[i] = -0.37f64.clamp(a.lower[i], a.upper[i]);
-        }
-        let fa = fk_all(a, &mut sa, &q);
-        let ok = [1.0, -1.0].into_iter().find(|s| {
-            let qb: Vec<f64> = q.iter().map(|v| v * s).collect();
-            let fb = fk_all(b, &mut sb, &qb);
-            close(&fa, &fb)
-        })?;
-        signs[i] = ok;
-    }
-    // Verify at a few configurations inside the limits.
-    for k in 0..5 {
-        let q: Vec<f64> = (0..n)
-            .map(|i| {
-                let t = ((k * 7 + i * 3) % 11) as f64 / 10.0;
-                a.lower[i] + (a.upper[i] - a.lower[i]) * (0.1 + 0.8 * t)
-            })
-            .collect();
-        let fa = fk_all(a, &mut sa, &q);
-        let qb: Vec<f64> = q.iter().zip(&signs).map(|(v, s)| v * s).collect();
-        let fb = fk_all(b, &mut sb, &qb);
-        if !close(&fa, &fb) {
-            return None;
-        }
-    }
-    Some(signs)
 }
 
 /// A robot with both arms answered by one capability map.

@@ -5,7 +5,7 @@ mod model;
 pub mod urdf;
 
 pub use config::{ArmConfig, Footprint, OffsetConfig, RobotConfig, ToolMountConfig};
-pub use model::{resolve_robot, CollisionShape, Robot, ROBOTS_DIR_ENV};
+pub use model::{resolve_robot, CollisionShape, Robot, MIRROR_TOLERANCE, ROBOTS_DIR_ENV};
 pub use urdf::{parse_urdf, sanitize_urdf, UrdfTree};
 
 use std::path::PathBuf;

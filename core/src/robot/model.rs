@@ -3,7 +3,8 @@
 use super::urdf::UrdfTree;
 use super::{RobotConfig, RobotError, Side};
 use crate::geometry::iso_xyz_rpy;
-use crate::kinematics::ArmChain;
+use crate::geometry::mirror_rot;
+use crate::kinematics::{fk_all, ArmChain, ArmScratch, Frame};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
 use sha2::{Digest, Sha256};
@@ -12,6 +13,12 @@ use std::sync::Arc;
 
 /// Environment variable naming the directory that holds `robots/<name>/robot.yaml`.
 pub const ROBOTS_DIR_ENV: &str = "TROCAR_ROBOTS_DIR";
+
+/// How far (m, and Frobenius norm of the rotation difference) the mirror image of one arm's pose may
+/// lie from the other arm's for [`Robot::mirror_signs`] to call the arms mirror images: real
+/// models are symmetric only to their published digits (G1's shoulders sit 0.10022 m and
+/// −0.10021 m from the torso's plane: 10 µm), far below a capability map's bins.
+pub const MIRROR_TOLERANCE: f64 = 1e-4;
 
 /// One collision primitive of a link, in the link frame.
 #[derive(Clone)]
@@ -108,6 +115,66 @@ impl Robot {
 
     pub fn arm(&self, side: Side) -> &Arc<ArmChain> {
         &self.arms[side.index()]
+    }
+
+    /// Joint signs s with FK_other(s ⊙ q) = S · FK_from(q) · S (S = diag(1, −1, 1)) for the arm
+    /// mirrored from `from`, found joint by joint and verified at spread configurations, within
+    /// [`MIRROR_TOLERANCE`]; None when the arms are not mirror images.
+    ///
+    /// ```
+    /// # use trocar::robot::{Robot, resolve_robot, Side};
+    /// # let Ok(path) = resolve_robot("g1") else { return };
+    /// let robot = Robot::load(&path).unwrap();
+    /// let s = robot.mirror_signs(Side::Left).unwrap();
+    /// assert_eq!(s.len(), robot.arm(Side::Left).dof());
+    /// assert!(s.iter().all(|&v| v == 1.0 || v == -1.0) && s.contains(&-1.0));
+    /// ```
+    pub fn mirror_signs(&self, from: Side) -> Option<Vec<f64>> {
+        let a = self.arm(from);
+        let b = self.arm(from.other());
+        if a.dof() != b.dof() {
+            return None;
+        }
+        let n = a.dof();
+        let (mut sa, mut sb) = (ArmScratch::new(a), ArmScratch::new(b));
+        let close = |fa: &Frame, fb: &Frame| {
+            let m = Frame {
+                r: mirror_rot(&fa.r),
+                p: Vector3::new(fa.p.x, -fa.p.y, fa.p.z),
+            };
+            (m.p - fb.p).norm() < MIRROR_TOLERANCE && (m.r - fb.r).norm() < MIRROR_TOLERANCE
+        };
+        let mut signs = vec![1.0; n];
+        for i in 0..n {
+            let mut q = vec![0.0; n];
+            q[i] = 0.37f64.clamp(a.lower[i], a.upper[i]);
+            if q[i] == 0.0 {
+                q[i] = -0.37f64.clamp(a.lower[i], a.upper[i]);
+            }
+            let fa = fk_all(a, &mut sa, &q);
+            let ok = [1.0, -1.0].into_iter().find(|s| {
+                let qb: Vec<f64> = q.iter().map(|v| v * s).collect();
+                let fb = fk_all(b, &mut sb, &qb);
+                close(&fa, &fb)
+            })?;
+            signs[i] = ok;
+        }
+        // Verify at a few configurations inside the limits.
+        for k in 0..5 {
+            let q: Vec<f64> = (0..n)
+                .map(|i| {
+                    let t = ((k * 7 + i * 3) % 11) as f64 / 10.0;
+                    a.lower[i] + (a.upper[i] - a.lower[i]) * (0.1 + 0.8 * t)
+                })
+                .collect();
+            let fa = fk_all(a, &mut sa, &q);
+            let qb: Vec<f64> = q.iter().zip(&signs).map(|(v, s)| v * s).collect();
+            let fb = fk_all(b, &mut sb, &qb);
+            if !close(&fa, &fb) {
+                return None;
+            }
+        }
+        Some(signs)
     }
 
     /// Value of a non-arm joint (locked) or 0.
