@@ -59,9 +59,10 @@ fn recall_precision_and_reach() {
     }
 }
 
-/// Both maps built to convergence (default rule, completion phase) at a coarse grid: the mirrored
-/// left map and the direct right map agree on G1 0.9528 (0.9465 before the completion aimed at the
-/// bins' exact shapes) of the bins either calls reachable (target 0.99, unmet). Kinematics and
+/// Both maps built to convergence (default rule, completion phase) at a coarse grid from
+/// independent draws: the mirrored left map and the direct right map agree on G1 0.9528 (0.9465
+/// before the completion aimed at the bins' exact shapes) of the bins either calls reachable (the
+/// 0.99 target holds with common draws: the next test). Kinematics and
 /// collision model are mirror-symmetric (0.06 % of collision verdicts differ); the gap is that
 /// each converged build still misses ~2–3 % of rare bins, different ones per build: two left-arm
 /// builds with different seeds agree no better (0.9520). For 87 % of the bins one build has and
@@ -164,13 +165,14 @@ fn mirrored_left_map_agrees_with_a_right_map() {
 }
 
 /// Common random numbers: the right arm built from the mirror images of the left arm's draws
-/// (same seed, `mirrored_draws`). Sampling noise then cancels. With uniform sampling alone (the
-/// reference's method) the mirrored left map and the direct right map agree on 0.9987 of the bins
-/// either calls reachable (target 0.99): what differs is G1's own asymmetry (its shoulders 10 µm
-/// apart from mirror images) and floating point at bin edges. Built to convergence they agree
-/// on 0.982 (independent draws: 0.953): the completion's flood fill takes its seeds in bin
-/// order, which the reflection does not preserve, so its path differs. Controls: the left map
-/// unreflected, and reflected but with its roll bins kept (a plausible bug), must not agree.
+/// (same seed, `mirrored_draws`; its completion then takes seeds and neighbours in their mirror
+/// images' order). Sampling noise cancels, and the mirrored left map must agree with the direct
+/// right map on ≥ 99 % of the bins either calls reachable: measured 0.9987 with uniform sampling
+/// alone (the reference's method) and 0.9926 built to convergence (0.982 while the completion took
+/// the right arm's seeds in its own bin order; 0.953 with independent draws). What differs is G1's
+/// own asymmetry (its shoulders are mirror images to 10 µm) and floating point at bin edges, which
+/// the completion's flood fill spreads a little. Controls: the left map unreflected, and reflected
+/// but with its roll bins kept (a plausible bug), must not agree.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
     let Some(robot) = project_robot("g1") else {
@@ -182,14 +184,14 @@ fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
     let jaccard = |a: &HashSet<BinCoords>, b: &HashSet<BinCoords>| {
         a.intersection(b).count() as f64 / a.union(b).count() as f64
     };
-    for (what, o, target) in [
+    let target = 0.99;
+    for (what, o) in [
         (
             "uniform",
             BuildOptions {
                 frontier: None,
                 ..coarse(4_000_000)
             },
-            0.99,
         ),
         (
             "converged",
@@ -197,7 +199,6 @@ fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
                 samples: None,
                 ..coarse(0)
             },
-            0.97,
         ),
     ] {
         let left = map(&robot, Side::Left, &o);

@@ -112,9 +112,11 @@ pub struct BuildOptions {
     pub frontier: Option<Frontier>,
     /// Draw the initial sampler's configurations for the other arm and reflect them into this one
     /// (joint signs of [`Robot::mirror_signs`]): with the same seed, a right-arm build then
-    /// samples the mirror images of a left-arm build's samples (common random numbers), so the
-    /// two maps differ only where the model, the reflection or the completion's path does —
-    /// not by sampling noise. Refused when the arms are not mirror images (kinematics or limits).
+    /// samples the mirror images of a left-arm build's samples (common random numbers), and its
+    /// completion takes seeds and neighbour bins in the order of their mirror images, so the two
+    /// maps differ only where the model or the reflection does (and floating point at bin
+    /// edges), not by sampling noise. Refused when the arms are not mirror images (kinematics or
+    /// limits).
     pub mirrored_draws: bool,
 }
 
@@ -246,6 +248,11 @@ const CONTINUE_RATIO: f64 = 0.5;
 const MAX_DIR_NBRS: usize = 16;
 /// Frontier seeds per work unit.
 const SEED_CHUNK: usize = 256;
+/// Seed keys of mirrored draws (see `Ctx::seed_key`): bits per voxel coordinate (offset by
+/// `KEY_OFFSET`) and for the orientation.
+const KEY_AXIS_BITS: u32 = 12;
+const KEY_OFFSET: i32 = 1 << (KEY_AXIS_BITS - 1);
+const KEY_ORIENTATION_BITS: u32 = 64 - 3 * KEY_AXIS_BITS;
 /// Sample ids of frontier samples (for the representative keys) have this bit set.
 const FRONTIER_ID: u64 = 1 << 63;
 
@@ -346,9 +353,49 @@ struct Ctx<'a> {
     nbr_roll: Vec<u16>,
     /// The direction cells' planes (the completion's targets are the bins' exact shapes).
     planes: CellPlanes,
+    /// Mirrored draws: the completion also takes its seeds and their neighbours in the order of
+    /// their mirror images, so that it follows the other arm's build step for step.
+    mirrored: bool,
 }
 
 impl Ctx<'_> {
+    /// The completion takes new bins in the order of this key: the bin index or, with mirrored
+    /// draws, the (x, y, z, orientation) order of the bin's mirror image — the order the other
+    /// arm's build takes the corresponding bins in.
+    fn seed_key(&self, bin: u64) -> u64 {
+        if !self.mirrored {
+            return bin;
+        }
+        let g = self.grid;
+        let b = g.bin(bin);
+        let (c, o) = g.mirror_parts(g.voxel_coords(b.voxel), b.orientation);
+        let axis = |v: i32| (v + KEY_OFFSET) as u64;
+        ((axis(c[0]) << (2 * KEY_AXIS_BITS) | axis(c[1]) << KEY_AXIS_BITS | axis(c[2]))
+            << KEY_ORIENTATION_BITS)
+            | o as u64
+    }
+
+    /// The bin of a [`Self::seed_key`].
+    fn seed_bin(&self, key: u64) -> u64 {
+        if !self.mirrored {
+            return key;
+        }
+        let g = self.grid;
+        let mask = (1u64 << KEY_AXIS_BITS) - 1;
+        let v = key >> KEY_ORIENTATION_BITS;
+        let axis = |shift: u32| ((v >> shift) & mask) as i32 - KEY_OFFSET;
+        let c = [axis(2 * KEY_AXIS_BITS), axis(KEY_AXIS_BITS), axis(0)];
+        let o = (key & ((1 << KEY_ORIENTATION_BITS) - 1)) as u32;
+        let (c, o) = g.mirror_parts(c, o);
+        let voxel = g
+            .voxel_number(c)
+            .expect("a seed key is the image of a bin of this grid");
+        g.index(Bin {
+            voxel,
+            orientation: o,
+        })
+    }
+
     #[inline]
     fn was_reached(&self, bin: usize) -> bool {
         self.reached[bin / 64].load(Ordering::Relaxed) >> (bin % 64) & 1 == 1
@@ -454,14 +501,16 @@ fn neighbour_rolls(g: &Grid, dir_nbrs: &[Vec<u16>]) -> Vec<u16> {
     out
 }
 
-/// The bins of the (up to six) face-adjacent voxels of `b` at its orientation.
+/// The bins of the (up to six) face-adjacent voxels of `b` at its orientation; `mirrored`: in the
+/// order of their mirror images (y reversed).
 #[inline]
-fn voxel_neighbours(g: &Grid, b: Bin) -> ([u64; 6], usize) {
+fn voxel_neighbours(g: &Grid, b: Bin, mirrored: bool) -> ([u64; 6], usize) {
     let mut out = [0u64; 6];
     let mut m = 0;
     let c = g.voxel_coords(b.voxel);
     for a in 0..3 {
-        for s in [-1, 1] {
+        let steps = if a == 1 && mirrored { [1, -1] } else { [-1, 1] };
+        for s in steps {
             let mut cc = c;
             cc[a] += s;
             if let Some(v) = g.voxel_number(cc) {
@@ -679,17 +728,19 @@ impl Acc {
         self.unit_hits.clear();
         // The next seed's neighbour voxels (found one seed ahead) are far apart in the bitset and
         // the tries: their words are fetched while the seed before is worked on.
-        let mut ahead = seeds.first().map(|sd| voxel_neighbours(g, g.bin(sd.bin)));
+        let mut ahead = seeds
+            .first()
+            .map(|sd| voxel_neighbours(g, g.bin(sd.bin), ctx.mirrored));
         for (i, sd) in seeds.iter().enumerate() {
             let id0 = (first + i as u64) * 64 * fr.iterations as u64;
             let b = g.bin(sd.bin);
             for j in 0..dof {
                 self.q[j] = sd.q[j] as f64;
             }
-            let (vn, mut m) = ahead.unwrap_or_else(|| voxel_neighbours(g, b));
+            let (vn, mut m) = ahead.unwrap_or_else(|| voxel_neighbours(g, b, ctx.mirrored));
             ahead = seeds
                 .get(i + 1)
-                .map(|next| voxel_neighbours(g, g.bin(next.bin)));
+                .map(|next| voxel_neighbours(g, g.bin(next.bin), ctx.mirrored));
             if let Some((vn1, m1)) = &ahead {
                 for &nb in &vn1[..*m1] {
                     ctx.prefetch(nb as usize);
@@ -703,7 +754,10 @@ impl Acc {
                 // The bin centre's roll seen from the neighbour direction (tabled), and the rolls
                 // beside it.
                 let r2 = ctx.nbr_roll[b.orientation as usize * nd + jn] as u32;
-                let around = if rolls > 2 {
+                let around = if rolls > 2 && ctx.mirrored {
+                    // (The mirror reverses the rolls: r + 1 is the image of r − 1.)
+                    [0, rolls - 1, 1]
+                } else if rolls > 2 {
                     [0, 1, rolls - 1]
                 } else {
                     [0, 0, 0]
@@ -720,7 +774,8 @@ impl Acc {
                 }
             }
             if rolls > 1 {
-                for r2 in [(r + 1) % rolls, (r + rolls - 1) % rolls] {
+                let (up, down) = ((r + 1) % rolls, (r + rolls - 1) % rolls);
+                for r2 in if ctx.mirrored { [down, up] } else { [up, down] } {
                     nbrs[m] = g.index(Bin {
                         voxel: b.voxel,
                         orientation: k * rolls + r2,
@@ -969,17 +1024,20 @@ fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
         .for_each(|(w, r)| r.store(reached_word(accs, w), Ordering::Relaxed));
 }
 
-/// The bins the accumulators found new in the round, each with its sample of least key, in bin
-/// order, as seeds (empties the accumulators' lists). Each thread sorts its own list, then the
+/// The bins the accumulators found new in the round, each with its sample of least key, in the
+/// order of [`Ctx::seed_key`] (bin order), as seeds (empties the accumulators' lists). Each thread sorts its own list, then the
 /// sorted lists are merged.
-fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
+fn take_new_bins(ctx: &Ctx, accs: &mut [Acc]) -> Vec<Seed> {
     let lists: Vec<Vec<(u64, NewBin)>> = accs
         .par_iter_mut()
         .map(|a| {
             // Moved out, not drained: a drain visits every bucket, and the table keeps the
             // capacity of the uniform stage (millions of bins) through thousands of rounds of a
             // few thousand.
-            let mut v: Vec<(u64, NewBin)> = std::mem::take(&mut a.new_bins).into_iter().collect();
+            let mut v: Vec<(u64, NewBin)> = std::mem::take(&mut a.new_bins)
+                .into_iter()
+                .map(|(bin, n)| (ctx.seed_key(bin), n))
+                .collect();
             a.new_bins.reserve(v.len().min(1 << 16));
             v.sort_unstable_by(new_bin_order);
             v
@@ -989,8 +1047,8 @@ fn take_new_bins(accs: &mut [Acc]) -> Vec<Seed> {
     // Sorted, so the first entry of a bin is its sample of least key.
     all.dedup_by_key(|e| e.0);
     all.into_iter()
-        .map(|(bin, n)| Seed {
-            bin,
+        .map(|(key, n)| Seed {
+            bin: ctx.seed_bin(key),
             q: n.q.map(|v| v as f32),
         })
         .collect()
@@ -1127,6 +1185,35 @@ pub fn build(
             .min(MAX_DIR_NBRS)
             .min(grid.params.directions as usize - 1),
     );
+    // Mirrored draws: each direction's neighbours in the order of its mirror image's (the
+    // lattice is mirror-symmetric, but ties in distance are broken by index).
+    let dir_nbrs = if opts.mirrored_draws {
+        let l = grid.lattice();
+        (0..dir_nbrs.len())
+            .map(|k| {
+                dir_nbrs[l.mirror(k)]
+                    .iter()
+                    .map(|&j| l.mirror(j as usize) as u16)
+                    .collect()
+            })
+            .collect()
+    } else {
+        dir_nbrs
+    };
+    if opts.mirrored_draws {
+        let b = grid.bbox;
+        let fits = (0..3).all(|a| {
+            let (lo, hi) = (b.lo[a] as i64, b.lo[a] as i64 + b.dims[a] as i64);
+            // (With a margin of one: y is mirrored to −y − 1.)
+            lo > -(KEY_OFFSET as i64) && hi < KEY_OFFSET as i64
+        });
+        if !fits || grid.orientations() as u64 >= 1 << KEY_ORIENTATION_BITS {
+            return Err(CapmapError::BadOptions(format!(
+                "mirrored draws: the grid ({:?} voxels from {:?}, {} orientations) is too large to order the completion's seeds by their mirror images",
+                b.dims, b.lo, grid.orientations()
+            )));
+        }
+    }
     let nbr_roll = neighbour_rolls(&grid, &dir_nbrs);
     let ctx = Ctx {
         arm,
@@ -1144,6 +1231,7 @@ pub fn build(
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
         nbr_roll,
         planes: CellPlanes::new(grid.lattice().directions()),
+        mirrored: opts.mirrored_draws,
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
@@ -1203,7 +1291,7 @@ pub fn build(
         if let Some(fr) = &opts.frontier {
             mark_reached(&accs, &reached);
             // Seeds in bin order (fixed by the bins alone, and local in memory).
-            queue.extend(take_new_bins(&mut accs));
+            queue.extend(take_new_bins(&ctx, &mut accs));
             if at * unit_samples >= fr.after {
                 frontier_from.get_or_insert(done.load(Ordering::Relaxed));
                 // Complete: rounds of IK steps from the seeds until no new bin turns up.
@@ -1236,7 +1324,7 @@ pub fn build(
                         }
                         a.attempted.clear();
                     });
-                    for sd in take_new_bins(&mut accs) {
+                    for sd in take_new_bins(&ctx, &mut accs) {
                         reached[sd.bin as usize / 64]
                             .fetch_or(1 << (sd.bin % 64), Ordering::Relaxed);
                         queue.push_back(sd);
