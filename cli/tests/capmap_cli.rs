@@ -1,4 +1,4 @@
-//! The `capmap build|info|query|plot` JSON contracts on a tiny map, and bad input (exit 2, one line).
+//! The `capmap build|info|compare|query|plot` JSON contracts on a tiny map, and bad input (exit 2, one line).
 //! Every command runs with `TROCAR_CACHE_DIR` in a temporary directory: the user's cache is not touched.
 
 mod common;
@@ -26,6 +26,24 @@ fn refused(cache: &Path, args: &[&str], needle: &str) {
 
 const GRID: [&str; 6] = ["--voxel", "0.1", "--directions", "12", "--rolls", "4"];
 
+/// `capmap build --json` of H1 with `samples` at `grid` into `out`, and `extra` options.
+fn build_h1(cache: &Path, out: &str, samples: &str, grid: &[&str], extra: &[&str]) -> Value {
+    let mut args = vec![
+        "capmap",
+        "build",
+        "--robot",
+        "h1",
+        "--samples",
+        samples,
+        "--out",
+        out,
+        "--json",
+    ];
+    args.extend(grid);
+    args.extend(extra);
+    json(cache, &args)
+}
+
 /// The end-effector pose of H1's `side` arm at `q`, as the CLI's pose text.
 fn fk_pose(cache: &Path, side: &str, q: &str) -> String {
     let v = json(
@@ -49,19 +67,7 @@ fn build_info_query_plot_contracts() {
     let cache = tmp.path().join("cache");
     let map = tmp.path().join("h1-left.capmap");
     let map_s = map.to_str().unwrap();
-    let mut args = vec![
-        "capmap",
-        "build",
-        "--robot",
-        "h1",
-        "--samples",
-        "200000",
-        "--out",
-        map_s,
-        "--json",
-    ];
-    args.extend(GRID);
-    let b = json(&cache, &args);
+    let b = build_h1(&cache, map_s, "200000", &GRID, &[]);
     assert_eq!(b["file"], map_s);
     assert!(b["file_bytes"].as_u64().unwrap() > 64);
     let bins = b["report"]["reachable_bins"].as_u64().unwrap();
@@ -139,6 +145,36 @@ fn build_info_query_plot_contracts() {
         let bytes = std::fs::read(f).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
     }
+
+    // The right arm from the left arm's draws, reflected: `compare` (through the mirror) finds the
+    // two maps all but equal; a map of another grid is refused.
+    let right = tmp.path().join("h1-right.capmap");
+    let right_s = right.to_str().unwrap();
+    build_h1(
+        &cache,
+        right_s,
+        "200000",
+        &GRID,
+        &["--arm", "right", "--mirrored-draws"],
+    );
+    let i = json(&cache, &["capmap", "info", right_s, "--json"]);
+    assert_eq!(i["header"]["mirrored_draws"], true);
+    let c = json(&cache, &["capmap", "compare", map_s, right_s, "--json"]);
+    assert_eq!(c["agreement"]["mirrored"], true, "{c}");
+    assert_eq!(c["agreement"]["first"].as_u64(), Some(bins));
+    assert!(c["agreement"]["jaccard"].as_f64().unwrap() >= 0.99, "{c}");
+    let self_c = json(&cache, &["capmap", "compare", map_s, map_s, "--json"]);
+    assert_eq!(self_c["agreement"]["jaccard"], 1.0);
+    let coarse = tmp.path().join("h1-coarse.capmap");
+    let coarse_s = coarse.to_str().unwrap();
+    let two_rolls = ["--voxel", "0.1", "--directions", "12", "--rolls", "2"];
+    build_h1(&cache, coarse_s, "1000", &two_rolls, &[]);
+    refused(
+        &cache,
+        &["capmap", "compare", map_s, coarse_s],
+        "the maps' grids differ",
+    );
+
     // Nothing was cached: every command used the given file.
     assert!(!cache.join("capmaps").exists());
 }
@@ -158,8 +194,12 @@ fn bad_input_exits_2_with_one_line() {
     std::fs::write(&junk, b"not a map at all, just some text").unwrap();
     let junk = junk.to_str().unwrap();
     let q = ["capmap", "query", "--robot", "h1"];
-    let cases: [(Vec<&str>, &str); 6] = [
+    let cases: [(Vec<&str>, &str); 7] = [
         (vec!["capmap", "info", junk], "not a trocar capability map"),
+        (
+            vec!["capmap", "compare", junk, junk],
+            "not a trocar capability map",
+        ),
         (
             [&q[..], &["--map", junk, "--pose", "0.3,0.2,0,0,0,0,1"]].concat(),
             "not a trocar capability map",

@@ -7,7 +7,9 @@ mod capmap_common;
 use capmap_common::project_robot;
 use std::collections::HashSet;
 use trocar::capmap::mirror::BinCoords;
-use trocar::capmap::{build, validate, BuildOptions, CapabilityMap, GridParams, MirroredMap};
+use trocar::capmap::{
+    build, compare, validate, BuildOptions, CapabilityMap, GridParams, MirroredMap,
+};
 use trocar::robot::{Robot, Side};
 
 fn coarse(samples: u64) -> BuildOptions {
@@ -214,6 +216,10 @@ fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
             .collect();
         let direct = coords(&right);
         let agree = jaccard(&mirrored, &direct);
+        // The library's comparison (bin lookups, not sets) must give the same figure.
+        let g = compare::agreement(&left, &right).unwrap();
+        assert!(g.mirrored && g.first == mirrored.len() as u64 && g.second == direct.len() as u64);
+        assert!((g.jaccard - agree).abs() < 1e-12, "{g:?} against {agree}");
         // Controls: the right map against the left map unreflected, and against a reflection
         // that keeps the roll bin (a plausible bug).
         let unreflected = jaccard(&coords(&left), &direct);

@@ -24,6 +24,8 @@ pub enum CapmapCmd {
     Build(BuildArgs),
     /// Header, counts and convergence curve of a map file.
     Info(InfoArgs),
+    /// Agreement of two map files of one robot and grid (of different arms: through the mirror).
+    Compare(CompareArgs),
     /// Is an end-effector pose reachable? (right arm through the mirrored left map)
     Query(QueryArgs),
     /// PNG pictures of a map (voxel slices, directional and roll reachability).
@@ -116,6 +118,15 @@ pub struct InfoArgs {
 }
 
 #[derive(Args)]
+pub struct CompareArgs {
+    /// Two capability-map files.
+    first: PathBuf,
+    second: PathBuf,
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
 pub struct QueryArgs {
     #[arg(long)]
     robot: String,
@@ -180,6 +191,7 @@ pub fn run(cmd: CapmapCmd) -> Result<()> {
     match cmd {
         CapmapCmd::Build(a) => build_cmd(a),
         CapmapCmd::Info(a) => info_cmd(a),
+        CapmapCmd::Compare(a) => compare_cmd(a),
         CapmapCmd::Query(a) => query_cmd(a),
         CapmapCmd::Plot(a) => plot_cmd(a),
         CapmapCmd::Bench(a) => bench_cmd(a),
@@ -329,6 +341,41 @@ fn grid_text(g: &GridParams) -> String {
         "{} m × {} directions × {} rolls",
         g.voxel, g.directions, g.rolls
     )
+}
+
+fn compare_cmd(a: CompareArgs) -> Result<()> {
+    let first = file::load(&a.first)?;
+    let second = file::load(&a.second)?;
+    let g = trocar::capmap::compare::agreement(&first, &second).with_context(|| {
+        format!(
+            "comparing {} with {}",
+            a.first.display(),
+            a.second.display()
+        )
+    })?;
+    if a.json {
+        print_json(&json!({
+            "first": a.first,
+            "second": a.second,
+            "first_arm": first.arm(),
+            "second_arm": second.arm(),
+            "agreement": g,
+        }));
+    } else {
+        println!(
+            "{} ({} arm{}) and {} ({} arm): {} and {} reachable bins, {} in both: agreement {:.5}",
+            a.first.display(),
+            first.arm(),
+            if g.mirrored { ", mirrored" } else { "" },
+            a.second.display(),
+            second.arm(),
+            g.first,
+            g.second,
+            g.both,
+            g.jaccard
+        );
+    }
+    Ok(())
 }
 
 fn info_cmd(a: InfoArgs) -> Result<()> {

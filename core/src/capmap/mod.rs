@@ -17,6 +17,7 @@
 mod boxik;
 pub mod build;
 pub mod cache;
+pub mod compare;
 pub mod direction;
 pub mod file;
 pub mod grid;
@@ -104,6 +105,15 @@ pub enum CapmapError {
         bin: Bin,
         voxels: usize,
         orientations: usize,
+    },
+    #[error("the maps' grids differ: {first} against {second}")]
+    GridsDiffer { first: String, second: String },
+    #[error("the maps are of different robot models: {first} of '{first_robot}' against {second} of '{second_robot}'")]
+    ModelsDiffer {
+        first_robot: String,
+        first: String,
+        second_robot: String,
+        second: String,
     },
     #[error("the map was built for model {map} of robot '{map_robot}', not for model {given} of robot '{given_robot}'")]
     WrongRobot {
