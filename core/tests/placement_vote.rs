@@ -176,3 +176,20 @@ fn mirrored_arm_gets_reflected_seeds() {
         );
     }
 }
+
+/// Placement refuses a capability map of another robot, naming both.
+#[test]
+fn a_map_of_another_robot_is_refused() {
+    let (Ok(_), Ok(path)) = (resolve_robot("g1"), resolve_robot("h1")) else {
+        return;
+    };
+    let g1 = model("g1");
+    let h1 = std::sync::Arc::new(trocar::robot::Robot::load(&path).unwrap());
+    let e = trocar::placement::RobotModel::new(h1, g1.arms[0].map.clone())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("capability map of robot 'h1'") && e.contains("of robot 'g1'"),
+        "{e}"
+    );
+}

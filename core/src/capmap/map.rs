@@ -22,7 +22,7 @@
 use super::grid::{Bin, Grid, GridParams, VoxelBox};
 use super::CapmapError;
 use crate::kinematics::Frame;
-use crate::robot::Side;
+use crate::robot::{Robot, Side};
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -400,6 +400,20 @@ impl CapabilityMap {
 
     pub fn arm(&self) -> Side {
         self.meta.arm
+    }
+
+    /// Whether this map was built for `robot`: the same model hash (URDF and the kinematic part
+    /// of robot.yaml) and name. Refused as [`CapmapError::WrongRobot`].
+    pub fn check_robot(&self, robot: &Robot) -> Result<(), CapmapError> {
+        if self.meta.model_hash != robot.model_hash || self.meta.robot != robot.name() {
+            return Err(CapmapError::WrongRobot {
+                map_robot: self.meta.robot.clone(),
+                map: self.meta.model_hash.chars().take(12).collect(),
+                given_robot: robot.name().to_string(),
+                given: robot.model_hash.chars().take(12).collect(),
+            });
+        }
+        Ok(())
     }
 
     /// The payload bytes (what the file stores after its header).

@@ -172,14 +172,7 @@ pub fn solve_bins(
     bins: &[Bin],
     seed: u64,
 ) -> Result<Precision, CapmapError> {
-    if map.meta().model_hash != robot.model_hash || map.meta().robot != robot.name() {
-        return Err(CapmapError::WrongRobot {
-            map_robot: map.meta().robot.clone(),
-            map: map.meta().model_hash.clone(),
-            given_robot: robot.name().to_string(),
-            given: robot.model_hash.clone(),
-        });
-    }
+    map.check_robot(robot)?;
     let g = map.grid();
     if let Some(&bin) = bins
         .iter()

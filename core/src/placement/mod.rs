@@ -170,17 +170,11 @@ impl ArmModel {
         runs: RunCache,
     ) -> Result<ArmModel, PlacementError> {
         let meta = map.meta();
-        if meta.model_hash != robot.model_hash {
-            return Err(PlacementError::MapMismatch {
+        map.check_robot(robot)
+            .map_err(|e| PlacementError::MapMismatch {
                 robot: robot.name().to_string(),
-                reason: format!(
-                    "map built for model {} of '{}', robot has model {}",
-                    &meta.model_hash[..12.min(meta.model_hash.len())],
-                    meta.robot,
-                    &robot.model_hash[..12]
-                ),
-            });
-        }
+                reason: e.to_string(),
+            })?;
         let chain = robot.arm(side).clone();
         if meta.dof != chain.dof() {
             return Err(PlacementError::MapMismatch {
