@@ -37,6 +37,11 @@
 //! bin and voxel reached (count at least 1) without adding to the counts, which stay counts of
 //! uniform samples.
 //!
+//! Mirrored draws ([`BuildOptions::mirrored_draws`], for checking the mirror): the right arm is
+//! sampled at the mirror images of the left arm's draws, and its completion takes seeds and
+//! neighbour bins in their mirror images' order, so that it follows the left arm's build step for
+//! step and the two maps differ by the model's asymmetry and floating point only.
+//!
 //! Convergence: the reachable-bin count is taken at checkpoints that (at least) double the total
 //! count of configurations evaluated (uniform samples and completion iterates alike: each stage
 //! draws as many new uniform samples as all configurations so far, then completes around their
@@ -328,8 +333,8 @@ fn unit_f64(rng: &mut Xoshiro256PlusPlus) -> f64 {
 /// Immutable build context shared by the workers.
 struct Ctx<'a> {
     arm: &'a ArmChain,
-    /// The initial sampler draws joint `j` in `[lower[j], upper[j]]` and multiplies it by
-    /// `sign[j]`: this arm's limits and +1, or the other arm's and its mirror signs.
+    /// The joint intervals the initial sampler draws from: this arm's, or (mirrored draws) the
+    /// other arm's with the signs that reflect a draw into this arm.
     draw: Draw,
     coll: &'a SelfCollision,
     grid: &'a Grid,
@@ -1025,8 +1030,8 @@ fn mark_reached(accs: &[Acc], reached: &[AtomicU64]) {
 }
 
 /// The bins the accumulators found new in the round, each with its sample of least key, in the
-/// order of [`Ctx::seed_key`] (bin order), as seeds (empties the accumulators' lists). Each thread sorts its own list, then the
-/// sorted lists are merged.
+/// order of [`Ctx::seed_key`] (bin order unless the draws are mirrored), as seeds (empties the
+/// accumulators' lists). Each thread sorts its own list, then the sorted lists are merged.
 fn take_new_bins(ctx: &Ctx, accs: &mut [Acc]) -> Vec<Seed> {
     let lists: Vec<Vec<(u64, NewBin)>> = accs
         .par_iter_mut()
