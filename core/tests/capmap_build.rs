@@ -169,12 +169,13 @@ fn mirrored_left_map_agrees_with_a_right_map() {
 /// Common random numbers: the right arm built from the mirror images of the left arm's draws
 /// (same seed, `mirrored_draws`; its completion then takes seeds and neighbours in their mirror
 /// images' order). Sampling noise cancels, and the mirrored left map must agree with the direct
-/// right map on ≥ 99 % of the bins either calls reachable: measured 0.9987 with uniform sampling
-/// alone (the reference's method; 0.9988 with the random sampler) and 0.9926 built to convergence (0.982 while the completion took
-/// the right arm's seeds in its own bin order; 0.953 with independent draws). What differs is G1's
-/// own asymmetry (its shoulders are mirror images to 10 µm) and floating point at bin edges, which
-/// the completion's flood fill spreads a little. Controls: the left map unreflected, and reflected
-/// but with its roll bins kept (a plausible bug), must not agree.
+/// right map on ≥ 99 % of the bins either calls reachable. Measured: 0.9987 with uniform sampling
+/// alone (the reference's method; 0.9988 with the random sampler), and 0.9926 built to convergence
+/// (0.982 while the completion took the right arm's seeds in its own bin order; 0.953 with
+/// independent draws). What differs is G1's own asymmetry (its shoulders are mirror images to
+/// 10 µm) and floating point at bin edges, which the completion's flood fill spreads a little.
+/// Controls: the left map unreflected, and reflected but with its roll bins kept (a plausible
+/// bug), must not agree.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
     let Some(robot) = project_robot("g1") else {
