@@ -358,17 +358,21 @@ struct Ctx<'a> {
     nbr_roll: Vec<u16>,
     /// The direction cells' planes (the completion's targets are the bins' exact shapes).
     planes: CellPlanes,
-    /// Mirrored draws: the completion also takes its seeds and their neighbours in the order of
-    /// their mirror images, so that it follows the other arm's build step for step.
-    mirrored: bool,
 }
 
 impl Ctx<'_> {
+    /// Mirrored draws: the completion also takes its seeds and their neighbours in the order of
+    /// their mirror images, so that it follows the other arm's build step for step.
+    #[inline]
+    fn mirrored(&self) -> bool {
+        self.draw.sign.is_some()
+    }
+
     /// The completion takes new bins in the order of this key: the bin index or, with mirrored
     /// draws, the (x, y, z, orientation) order of the bin's mirror image — the order the other
     /// arm's build takes the corresponding bins in.
     fn seed_key(&self, bin: u64) -> u64 {
-        if !self.mirrored {
+        if !self.mirrored() {
             return bin;
         }
         let g = self.grid;
@@ -382,7 +386,7 @@ impl Ctx<'_> {
 
     /// The bin of a [`Self::seed_key`].
     fn seed_bin(&self, key: u64) -> u64 {
-        if !self.mirrored {
+        if !self.mirrored() {
             return key;
         }
         let g = self.grid;
@@ -735,17 +739,17 @@ impl Acc {
         // the tries: their words are fetched while the seed before is worked on.
         let mut ahead = seeds
             .first()
-            .map(|sd| voxel_neighbours(g, g.bin(sd.bin), ctx.mirrored));
+            .map(|sd| voxel_neighbours(g, g.bin(sd.bin), ctx.mirrored()));
         for (i, sd) in seeds.iter().enumerate() {
             let id0 = (first + i as u64) * 64 * fr.iterations as u64;
             let b = g.bin(sd.bin);
             for j in 0..dof {
                 self.q[j] = sd.q[j] as f64;
             }
-            let (vn, mut m) = ahead.unwrap_or_else(|| voxel_neighbours(g, b, ctx.mirrored));
+            let (vn, mut m) = ahead.unwrap_or_else(|| voxel_neighbours(g, b, ctx.mirrored()));
             ahead = seeds
                 .get(i + 1)
-                .map(|next| voxel_neighbours(g, g.bin(next.bin), ctx.mirrored));
+                .map(|next| voxel_neighbours(g, g.bin(next.bin), ctx.mirrored()));
             if let Some((vn1, m1)) = &ahead {
                 for &nb in &vn1[..*m1] {
                     ctx.prefetch(nb as usize);
@@ -759,7 +763,7 @@ impl Acc {
                 // The bin centre's roll seen from the neighbour direction (tabled), and the rolls
                 // beside it.
                 let r2 = ctx.nbr_roll[b.orientation as usize * nd + jn] as u32;
-                let around = if rolls > 2 && ctx.mirrored {
+                let around = if rolls > 2 && ctx.mirrored() {
                     // (The mirror reverses the rolls: r + 1 is the image of r − 1.)
                     [0, rolls - 1, 1]
                 } else if rolls > 2 {
@@ -780,7 +784,11 @@ impl Acc {
             }
             if rolls > 1 {
                 let (up, down) = ((r + 1) % rolls, (r + rolls - 1) % rolls);
-                for r2 in if ctx.mirrored { [down, up] } else { [up, down] } {
+                for r2 in if ctx.mirrored() {
+                    [down, up]
+                } else {
+                    [up, down]
+                } {
                     nbrs[m] = g.index(Bin {
                         voxel: b.voxel,
                         orientation: k * rolls + r2,
@@ -1152,6 +1160,21 @@ pub fn build(
     }
     let coll = SelfCollision::new(robot, side);
     let grid = Grid::for_arm(opts.grid, arm)?;
+    let draw = Draw::new(robot, side, opts.mirrored_draws)?;
+    if opts.mirrored_draws {
+        let b = grid.bbox;
+        let fits = (0..3).all(|a| {
+            let (lo, hi) = (b.lo[a] as i64, b.lo[a] as i64 + b.dims[a] as i64);
+            // (With a margin of one: y is mirrored to −y − 1.)
+            lo > -(KEY_OFFSET as i64) && hi < KEY_OFFSET as i64
+        });
+        if !fits || grid.orientations() as u64 >= 1 << KEY_ORIENTATION_BITS {
+            return Err(CapmapError::BadOptions(format!(
+                "mirrored draws: the grid ({:?} voxels from {:?}, {} orientations) is too large to order the completion's seeds by their mirror images",
+                b.dims, b.lo, grid.orientations()
+            )));
+        }
+    }
     let threads = rayon::current_num_threads().max(1);
     let bytes = grid.bin_count()
         + grid.bin_count() / 8 * opts.frontier.is_some() as u64
@@ -1205,24 +1228,10 @@ pub fn build(
     } else {
         dir_nbrs
     };
-    if opts.mirrored_draws {
-        let b = grid.bbox;
-        let fits = (0..3).all(|a| {
-            let (lo, hi) = (b.lo[a] as i64, b.lo[a] as i64 + b.dims[a] as i64);
-            // (With a margin of one: y is mirrored to −y − 1.)
-            lo > -(KEY_OFFSET as i64) && hi < KEY_OFFSET as i64
-        });
-        if !fits || grid.orientations() as u64 >= 1 << KEY_ORIENTATION_BITS {
-            return Err(CapmapError::BadOptions(format!(
-                "mirrored draws: the grid ({:?} voxels from {:?}, {} orientations) is too large to order the completion's seeds by their mirror images",
-                b.dims, b.lo, grid.orientations()
-            )));
-        }
-    }
     let nbr_roll = neighbour_rolls(&grid, &dir_nbrs);
     let ctx = Ctx {
         arm,
-        draw: Draw::new(robot, side, opts.mirrored_draws)?,
+        draw,
         coll: &coll,
         grid: &grid,
         seed: opts.seed,
@@ -1236,7 +1245,6 @@ pub fn build(
         dir_half: super::boxik::inscribed_radius(grid.lattice().directions()),
         nbr_roll,
         planes: CellPlanes::new(grid.lattice().directions()),
-        mirrored: opts.mirrored_draws,
     };
     // Checkpoints in work units: stratified = passes, random = samples.
     let (unit_samples, first, explicit) = match opts.sampler {
@@ -1295,7 +1303,8 @@ pub fn build(
         at = next;
         if let Some(fr) = &opts.frontier {
             mark_reached(&accs, &reached);
-            // Seeds in bin order (fixed by the bins alone, and local in memory).
+            // Seeds in the order of `Ctx::seed_key` (fixed by the bins alone; bin order, local in
+            // memory, unless the draws are mirrored).
             queue.extend(take_new_bins(&ctx, &mut accs));
             if at * unit_samples >= fr.after {
                 frontier_from.get_or_insert(done.load(Ordering::Relaxed));

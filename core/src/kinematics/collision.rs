@@ -709,9 +709,9 @@ mod tests {
     }
 
     /// The sphere tree, the capsule test and the separating axis only skip pairs parry would
-    /// find apart: the same
-    /// verdict as the sphere test + parry alone over every pair, the pair reported is one of the
-    /// colliding ones, and the level-wise check agrees, on random configurations of every arm.
+    /// find apart: the same verdict as the sphere test + parry alone over every pair, the pair
+    /// reported is one of the colliding ones, and the level-wise check agrees, on random
+    /// configurations of every arm.
     #[test]
     fn capsule_broad_phase_agrees_with_parry() {
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(6);
