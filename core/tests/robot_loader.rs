@@ -155,7 +155,6 @@ fn model_hash_follows_the_kinematics_only() {
 /// right arm got no IK seeds from the stored left map.
 #[test]
 fn project_arms_are_mirror_images() {
-    use nalgebra::Vector3;
     use trocar::kinematics::{fk_all, ArmScratch};
     use trocar::robot::{Robot, Side, MIRROR_TOLERANCE};
     for name in ["g1", "h1", "h1_2"] {
@@ -180,9 +179,8 @@ fn project_arms_are_mirror_images() {
                 .collect();
             let qr: Vec<f64> = q.iter().zip(&s).map(|(a, b)| a * b).collect();
             let (fl, fr) = (fk_all(l, &mut sl, &q), fk_all(r, &mut sr, &qr));
-            let m = trocar::geometry::mirror_rot(&fl.r);
-            let p = Vector3::new(fl.p.x, -fl.p.y, fl.p.z);
-            worst = worst.max((p - fr.p).norm()).max((m - fr.r).norm());
+            let m = fl.mirrored();
+            worst = worst.max((m.p - fr.p).norm()).max((m.r - fr.r).norm());
         }
         eprintln!("{name}: mirror signs {s:?}, worst FK mismatch {worst:.2e}");
         assert!(worst < MIRROR_TOLERANCE, "{name}: {worst}");

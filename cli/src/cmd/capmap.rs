@@ -286,7 +286,7 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
             "building the {side} arm map of {} ({} DoF) at {} -> {}",
             robot.name(),
             robot.arm(side).dof(),
-            grid_text(&opts.grid),
+            opts.grid,
             path.display()
         );
     }
@@ -334,13 +334,6 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-fn grid_text(g: &GridParams) -> String {
-    format!(
-        "{} m × {} directions × {} rolls",
-        g.voxel, g.directions, g.rolls
-    )
 }
 
 fn compare_cmd(a: CompareArgs) -> Result<()> {
@@ -404,9 +397,7 @@ fn info_cmd(a: InfoArgs) -> Result<()> {
         );
         println!(
             "  grid {}, box {:?} voxels from {:?}",
-            grid_text(&m.grid),
-            m.bbox.dims,
-            m.bbox.lo
+            m.grid, m.bbox.dims, m.bbox.lo
         );
         println!(
             "  {} samples ({}, seed {}), {} collision-free; {}",
@@ -566,10 +557,7 @@ fn bench_cmd(a: BenchArgs) -> Result<()> {
             frontier: a.frontier.frontier(),
             ..BuildOptions::default()
         };
-        eprintln!(
-            "{name}: building the {side} arm map at {}",
-            grid_text(&opts.grid)
-        );
+        eprintln!("{name}: building the {side} arm map at {}", opts.grid);
         let pb = progress_bar();
         let (map, report) = build(&robot, side, &opts, &on_event(&pb, a.json))?;
         pb.finish_and_clear();

@@ -50,8 +50,8 @@ pub fn agreement(a: &CapabilityMap, b: &CapabilityMap) -> Result<Agreement, Capm
     }
     if ma.grid != mb.grid {
         return Err(CapmapError::GridsDiffer {
-            first: ma.grid.key(),
-            second: mb.grid.key(),
+            first: ma.grid.to_string(),
+            second: mb.grid.to_string(),
         });
     }
     let mirrored = a.arm() != b.arm();

@@ -188,13 +188,6 @@ pub struct Expect<'a> {
     pub grid: Option<GridParams>,
 }
 
-fn grid_text(g: &GridParams) -> String {
-    format!(
-        "{} m voxels × {} directions × {} rolls",
-        g.voxel, g.directions, g.rolls
-    )
-}
-
 /// Check a loaded map against expectations (model, arm, grid).
 pub fn check(map: &CapabilityMap, path: &Path, want: &Expect) -> Result<(), CapmapError> {
     let m = map.meta();
@@ -218,8 +211,8 @@ pub fn check(map: &CapabilityMap, path: &Path, want: &Expect) -> Result<(), Capm
         if m.grid != g {
             return Err(CapmapError::GridMismatch {
                 path: path.to_path_buf(),
-                found: grid_text(&m.grid),
-                expected: grid_text(&g),
+                found: m.grid.to_string(),
+                expected: g.to_string(),
             });
         }
     }

@@ -83,6 +83,17 @@ impl GridParams {
     }
 }
 
+impl std::fmt::Display for GridParams {
+    /// `0.02 m voxels × 100 directions × 12 rolls`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} m voxels × {} directions × {} rolls",
+            self.voxel, self.directions, self.rolls
+        )
+    }
+}
+
 /// A box of voxels in integer voxel coordinates of the base frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct VoxelBox {

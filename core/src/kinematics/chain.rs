@@ -32,6 +32,15 @@ impl Frame {
         )
     }
 
+    /// The mirror image S·F·S⁻¹ (S = diag(1, −1, 1)): a pose of one arm as the other arm's.
+    #[inline]
+    pub fn mirrored(&self) -> Frame {
+        Frame {
+            r: crate::geometry::mirror_rot(&self.r),
+            p: Vector3::new(self.p.x, -self.p.y, self.p.z),
+        }
+    }
+
     #[inline(always)]
     pub fn mul(&self, o: &Frame) -> Frame {
         Frame {

@@ -248,7 +248,8 @@ impl ArmModel {
     #[inline]
     pub fn lookup(&self, f: &Frame) -> ArmLookup {
         let (p, r) = if self.mirrored {
-            (Vector3::new(f.p.x, -f.p.y, f.p.z), mirror_rot(&f.r))
+            let m = f.mirrored();
+            (m.p, m.r)
         } else {
             (f.p, f.r)
         };

@@ -3,7 +3,6 @@
 use super::urdf::UrdfTree;
 use super::{RobotConfig, RobotError, Side};
 use crate::geometry::iso_xyz_rpy;
-use crate::geometry::mirror_rot;
 use crate::kinematics::{fk_all, ArmChain, ArmScratch, Frame};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::shape::SharedShape;
@@ -138,10 +137,7 @@ impl Robot {
         let n = a.dof();
         let (mut sa, mut sb) = (ArmScratch::new(a), ArmScratch::new(b));
         let close = |fa: &Frame, fb: &Frame| {
-            let m = Frame {
-                r: mirror_rot(&fa.r),
-                p: Vector3::new(fa.p.x, -fa.p.y, fa.p.z),
-            };
+            let m = fa.mirrored();
             (m.p - fb.p).norm() < MIRROR_TOLERANCE && (m.r - fb.r).norm() < MIRROR_TOLERANCE
         };
         let mut signs = vec![1.0; n];
