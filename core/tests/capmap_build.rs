@@ -312,3 +312,38 @@ fn h1_has_far_fewer_orientations_per_voxel_than_g1() {
     );
     assert!(h.mean_orientations_per_voxel * 3.0 < g.mean_orientations_per_voxel);
 }
+
+/// Why the completion skips the diagonal rolls by default: with them (the rolls beside the
+/// matching roll at each neighbour direction) it evaluates far more configurations for a fraction
+/// of a percent more bins, since the flood reaches most of them through a direction step and a
+/// roll step. Both builds converge.
+#[test]
+fn diagonal_rolls_cost_many_configurations_for_few_bins() {
+    let Some(robot) = project_robot("h1_2") else {
+        return;
+    };
+    let run = |diagonal_rolls: bool| {
+        let mut o = BuildOptions {
+            samples: None,
+            ..coarse(0)
+        };
+        if let Some(fr) = o.frontier.as_mut() {
+            fr.diagonal_rolls = diagonal_rolls;
+        }
+        let (_, r) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
+        assert!(r.converged, "diagonal rolls {diagonal_rolls}: {r:?}");
+        r
+    };
+    let (face, diagonal) = (run(false), run(true));
+    let ratio = face.frontier_samples as f64 / diagonal.frontier_samples as f64;
+    let bins = face.reachable_bins as f64 / diagonal.reachable_bins as f64;
+    eprintln!(
+        "completion configurations {} vs {} ({ratio:.3}), bins {} vs {} ({bins:.4})",
+        face.frontier_samples,
+        diagonal.frontier_samples,
+        face.reachable_bins,
+        diagonal.reachable_bins
+    );
+    assert!(ratio < 0.75, "{ratio}");
+    assert!(bins > 0.99, "{bins}");
+}

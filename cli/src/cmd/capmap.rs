@@ -98,12 +98,17 @@ pub struct FrontierArgs {
     /// Uniform sampling only (no completion phase).
     #[arg(long)]
     no_frontier: bool,
+    /// Completion also tries the rolls beside the matching roll at each neighbour direction
+    /// (about 0.5 % more bins for about 1.7× the completion's configurations).
+    #[arg(long)]
+    diagonal_rolls: bool,
 }
 
 impl FrontierArgs {
     fn frontier(&self) -> Option<Frontier> {
         (!self.no_frontier).then(|| Frontier {
             after: self.frontier_after,
+            diagonal_rolls: self.diagonal_rolls,
             ..Frontier::default()
         })
     }

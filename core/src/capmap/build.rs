@@ -25,8 +25,8 @@
 //! samples on) the build completes the map around what it found: every bin first reached in a round
 //! gives a seed (its sample of least key); for each seed, every neighbour bin (the six
 //! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
-//! seen about each, tabled — and the rolls beside it; the two adjacent rolls) that is not reached
-//! gets damped least-squares steps from the seed's configuration into the neighbour bin's exact
+//! seen about each, tabled; the two adjacent rolls; with [`Frontier::diagonal_rolls`] also the
+//! rolls beside the tabled one at each direction) that is not reached gets damped least-squares steps from the seed's configuration into the neighbour bin's exact
 //! shape (`boxik`: voxel, direction cell by its planes, roll interval; up to six steps, each only
 //! while the last halved the residual). Each iterate is a
 //! configuration: FK, self-collision and D like a uniform sample, recorded when it lands
@@ -140,6 +140,16 @@ pub struct Frontier {
     pub direction_neighbours: usize,
     /// Seeds per round: new bins found in a round seed the rounds after it.
     pub round_seeds: usize,
+    /// Also try the rolls beside the matching roll at each neighbour direction (the diagonal
+    /// neighbours in direction × roll). Off by default: on H1-2 they are 42 % of the completion's
+    /// configurations for 0.45 % more bins (the flood reaches most of them through a direction
+    /// step and a roll step). Maps stored before the option had them (a missing field reads as on).
+    #[serde(default = "diagonal_rolls_before_the_option")]
+    pub diagonal_rolls: bool,
+}
+
+fn diagonal_rolls_before_the_option() -> bool {
+    true
 }
 
 impl Default for Frontier {
@@ -150,6 +160,7 @@ impl Default for Frontier {
             aim: 0.95,
             direction_neighbours: 6,
             round_seeds: 1 << 12,
+            diagonal_rolls: false,
         }
     }
 }
@@ -173,7 +184,7 @@ impl Default for BuildOptions {
 
 /// Revision of the build algorithm: raised whenever a change makes the same options build a
 /// different map, so that maps cached by earlier revisions are not taken for this one's.
-pub const BUILD_REVISION: u32 = 2;
+pub const BUILD_REVISION: u32 = 3;
 
 impl BuildOptions {
     /// A short hash of everything that decides which map these options build (all but the grid,
@@ -723,8 +734,8 @@ impl Acc {
     }
 
     /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
-    /// the nearest lattice directions at the seed bin's roll and beside it, the two adjacent rolls)
-    /// that was not reached before the round gets `iterations` damped least-squares steps from the
+    /// the nearest lattice directions at the seed bin's roll, and beside it with diagonal rolls;
+    /// the two adjacent rolls) that was not reached before the round gets `iterations` damped least-squares steps from the
     /// seed's configuration towards the neighbour bin. Every iterate is a configuration: FK'd and
     /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
     /// reached before the round.
@@ -760,16 +771,16 @@ impl Acc {
             let (k, r) = g.split(b.orientation);
             let nd = ctx.dir_nbrs[k as usize].len();
             for (jn, &k2) in ctx.dir_nbrs[k as usize].iter().enumerate() {
-                // The bin centre's roll seen from the neighbour direction (tabled), and the rolls
-                // beside it.
+                // The bin centre's roll seen from the neighbour direction (tabled), and (diagonal
+                // rolls) the rolls beside it.
                 let r2 = ctx.nbr_roll[b.orientation as usize * nd + jn] as u32;
-                let around = if rolls > 2 && ctx.mirrored() {
+                let around = if rolls <= 2 || !fr.diagonal_rolls {
+                    [0, 0, 0]
+                } else if ctx.mirrored() {
                     // (The mirror reverses the rolls: r + 1 is the image of r − 1.)
                     [0, rolls - 1, 1]
-                } else if rolls > 2 {
-                    [0, 1, rolls - 1]
                 } else {
-                    [0, 0, 0]
+                    [0, 1, rolls - 1]
                 };
                 for (i, dr) in around.into_iter().enumerate() {
                     if i > 0 && dr == 0 {
