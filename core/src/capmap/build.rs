@@ -1570,3 +1570,26 @@ fn compact(mut meta: MapMeta, grid: &Grid, acc: &Acc, t0: Instant) -> Capability
         &directions,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Maps stored before `diagonal_rolls` existed were built with the diagonals: their metadata
+    /// must read as such, while new builds default to face neighbours only.
+    #[test]
+    fn frontier_without_the_diagonal_field_reads_as_diagonals_on() {
+        let mut old = serde_json::to_value(Frontier::default()).unwrap();
+        assert_eq!(old["diagonal_rolls"], false);
+        old.as_object_mut().unwrap().remove("diagonal_rolls");
+        let read: Frontier = serde_json::from_value(old).unwrap();
+        assert!(read.diagonal_rolls);
+        assert_eq!(
+            Frontier {
+                diagonal_rolls: false,
+                ..read
+            },
+            Frontier::default()
+        );
+    }
+}
