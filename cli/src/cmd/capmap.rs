@@ -99,7 +99,7 @@ pub struct FrontierArgs {
     #[arg(long)]
     no_frontier: bool,
     /// Completion also tries the rolls beside the matching roll at each neighbour direction
-    /// (about 0.5 % more bins for about 1.7× the completion's configurations).
+    /// (0.35–1 % more bins for about 1.7× the completion's configurations).
     #[arg(long)]
     diagonal_rolls: bool,
 }

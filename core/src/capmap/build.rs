@@ -26,11 +26,11 @@
 //! gives a seed (its sample of least key); for each seed, every neighbour bin (the six
 //! face-adjacent voxels; the nearest lattice directions at the seed bin's roll — its centre's, as
 //! seen about each, tabled; the two adjacent rolls; with [`Frontier::diagonal_rolls`] also the
-//! rolls beside the tabled one at each direction) that is not reached gets damped least-squares steps from the seed's configuration into the neighbour bin's exact
-//! shape (`boxik`: voxel, direction cell by its planes, roll interval; up to six steps, each only
-//! while the last halved the residual). Each iterate is a
-//! configuration: FK, self-collision and D like a uniform sample, recorded when it lands
-//! collision-free in an unreached bin, and seeding the next round. Rounds
+//! rolls beside the tabled one at each direction) that is not reached gets damped least-squares
+//! steps from the seed's configuration into the neighbour bin's exact shape (`boxik`: voxel,
+//! direction cell by its planes, roll interval; up to six steps, each only while the last halved
+//! the residual). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
+//! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
 //! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
 //! 2–5 % of them to the next stage). Completion configurations are not uniform, so they mark their
@@ -735,8 +735,8 @@ impl Acc {
 
     /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
     /// the nearest lattice directions at the seed bin's roll, and beside it with diagonal rolls;
-    /// the two adjacent rolls) that was not reached before the round gets `iterations` damped least-squares steps from the
-    /// seed's configuration towards the neighbour bin. Every iterate is a configuration: FK'd and
+    /// the two adjacent rolls) that was not reached before the round gets `iterations` damped
+    /// least-squares steps from the seed's configuration towards the neighbour bin. Every iterate is a configuration: FK'd and
     /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
     /// reached before the round.
     fn frontier_unit(&mut self, ctx: &Ctx, fr: &Frontier, seeds: &[Seed], first: u64) {
