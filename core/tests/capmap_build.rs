@@ -8,7 +8,7 @@ use capmap_common::project_robot;
 use std::collections::HashSet;
 use trocar::capmap::mirror::BinCoords;
 use trocar::capmap::{
-    build, compare, validate, BuildOptions, CapabilityMap, GridParams, MirroredMap,
+    build, compare, validate, BuildOptions, BuildReport, CapabilityMap, GridParams, MirroredMap,
 };
 use trocar::robot::{Robot, Side};
 
@@ -22,6 +22,30 @@ fn coarse(samples: u64) -> BuildOptions {
         samples: Some(samples),
         ..Default::default()
     }
+}
+
+/// The left arm's coarse build to convergence with the default options, built once per robot for
+/// the tests that need it.
+fn converged(name: &str, robot: &Robot) -> BuildReport {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+    type Slot = Arc<OnceLock<BuildReport>>;
+    static BUILT: OnceLock<Mutex<HashMap<String, Slot>>> = OnceLock::new();
+    let slot = BUILT
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap()
+        .entry(name.to_string())
+        .or_default()
+        .clone();
+    slot.get_or_init(|| {
+        let o = BuildOptions {
+            samples: None,
+            ..coarse(0)
+        };
+        build(robot, Side::Left, &o, &|_| {}).unwrap().1
+    })
+    .clone()
 }
 
 fn map(robot: &Robot, side: Side, o: &BuildOptions) -> CapabilityMap {
@@ -271,11 +295,7 @@ fn completion_leaves_under_one_percent_to_the_next_doubling() {
         let Some(robot) = project_robot(name) else {
             continue;
         };
-        let o = BuildOptions {
-            samples: None,
-            ..coarse(0)
-        };
-        let (_, r) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
+        let r = converged(name, &robot);
         let growth: Vec<f64> = r
             .convergence
             .windows(2)
@@ -322,19 +342,22 @@ fn diagonal_rolls_cost_many_configurations_for_few_bins() {
     let Some(robot) = project_robot("h1_2") else {
         return;
     };
-    let run = |diagonal_rolls: bool| {
-        let mut o = BuildOptions {
-            samples: None,
-            ..coarse(0)
-        };
-        if let Some(fr) = o.frontier.as_mut() {
-            fr.diagonal_rolls = diagonal_rolls;
-        }
-        let (_, r) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
-        assert!(r.converged, "diagonal rolls {diagonal_rolls}: {r:?}");
-        r
+    // Face only is the default (the same build as the convergence test's).
+    assert!(BuildOptions::default()
+        .frontier
+        .is_some_and(|fr| !fr.diagonal_rolls));
+    let face = converged("h1_2", &robot);
+    let mut o = BuildOptions {
+        samples: None,
+        ..coarse(0)
     };
-    let (face, diagonal) = (run(false), run(true));
+    if let Some(fr) = o.frontier.as_mut() {
+        fr.diagonal_rolls = true;
+    }
+    let (_, diagonal) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
+    for (r, what) in [(&face, "face only"), (&diagonal, "diagonal rolls")] {
+        assert!(r.converged, "{what}: {r:?}");
+    }
     let ratio = face.frontier_samples as f64 / diagonal.frontier_samples as f64;
     let bins = face.reachable_bins as f64 / diagonal.reachable_bins as f64;
     eprintln!(
