@@ -370,3 +370,39 @@ fn diagonal_rolls_cost_many_configurations_for_few_bins() {
     assert!(ratio < 0.75, "{ratio}");
     assert!(bins > 0.99, "{bins}");
 }
+
+/// Holding joints at their limits (instead of clamping them) in the completion's steps reaches
+/// bins the clamped steps miss: H1-2's coarse map gains 2.4 % bins (1 982 215 → 2 029 745 at
+/// 0.05 m × 50 × 8) and loses no voxel. Both builds converge; the option is off by default.
+#[test]
+fn holding_limits_reaches_bins_clamping_misses() {
+    let Some(robot) = project_robot("h1_2") else {
+        return;
+    };
+    assert!(BuildOptions::default()
+        .frontier
+        .is_some_and(|fr| !fr.hold_limits));
+    let clamped = converged("h1_2", &robot);
+    let mut o = BuildOptions {
+        samples: None,
+        ..coarse(0)
+    };
+    if let Some(fr) = o.frontier.as_mut() {
+        fr.hold_limits = true;
+    }
+    let (map, held) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
+    assert!(held.converged && clamped.converged, "{held:?}");
+    assert!(map.meta().frontier.as_ref().is_some_and(|f| f.hold_limits));
+    let bins = held.reachable_bins as f64 / clamped.reachable_bins as f64;
+    eprintln!(
+        "bins {} held vs {} clamped ({bins:.4}), voxels {} vs {}, completion configurations {} vs {}",
+        held.reachable_bins,
+        clamped.reachable_bins,
+        held.reachable_voxels,
+        clamped.reachable_voxels,
+        held.frontier_samples,
+        clamped.frontier_samples
+    );
+    assert!(bins > 1.015, "{bins}");
+    assert!(held.reachable_voxels >= clamped.reachable_voxels);
+}

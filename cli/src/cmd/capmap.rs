@@ -102,6 +102,10 @@ pub struct FrontierArgs {
     /// (0.35–1 % more bins for about 1.7× the completion's configurations).
     #[arg(long)]
     diagonal_rolls: bool,
+    /// Completion steps hold joints at their limits and re-solve for the others instead of
+    /// clamping (about 2 % more bins on H1-2, 1.3 % on G1; H1-2 builds about 20 % longer).
+    #[arg(long)]
+    hold_limits: bool,
 }
 
 impl FrontierArgs {
@@ -109,6 +113,7 @@ impl FrontierArgs {
         (!self.no_frontier).then(|| Frontier {
             after: self.frontier_after,
             diagonal_rolls: self.diagonal_rolls,
+            hold_limits: self.hold_limits,
             ..Frontier::default()
         })
     }

@@ -135,8 +135,10 @@ impl<'a> CellTarget<'a> {
         ]
     }
 
-    /// One damped least-squares step on `q` (in place, clamped to the limits) given `s` holds the
-    /// FK of `q` and `e` its [`Self::residual`]. False when the step is degenerate.
+    /// One damped least-squares step on `q` (in place, within the limits: see [`Normal::step`])
+    /// given `s` holds the FK of `q` and `e` its [`Self::residual`]; `normal` is scratch. False
+    /// when the step is degenerate.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn step(
         &self,
         arm: &ArmChain,
@@ -145,9 +147,11 @@ impl<'a> CellTarget<'a> {
         e: &[f64; 6],
         lambda: f64,
         q: &mut [f64],
+        normal: &mut Normal,
+        hold_limits: bool,
     ) -> bool {
-        let mut n = Normal::default();
-        n.factor(arm, s, jac, self.w, lambda) && n.step(arm, jac, self.w, e, q)
+        normal.factor(arm, s, jac, self.w, lambda)
+            && normal.step(arm, jac, self.w, e, q, hold_limits)
     }
 }
 
@@ -167,6 +171,10 @@ pub(crate) struct Normal {
     /// Reciprocals of the factor's diagonal (the solves multiply: no division chain).
     inv: [f64; MAX_DOF],
     n: usize,
+    /// Columns of the matrix's inverse solved so far (column `i` when bit `i` of `have` is
+    /// set), for holding joints at their limits; cleared by every factor.
+    inverse: [[f64; MAX_DOF]; MAX_DOF],
+    have: u32,
 }
 
 impl Default for Normal {
@@ -175,9 +183,14 @@ impl Default for Normal {
             l: [[0.0; MAX_DOF]; MAX_DOF],
             inv: [0.0; MAX_DOF],
             n: 0,
+            inverse: [[0.0; MAX_DOF]; MAX_DOF],
+            have: 0,
         }
     }
 }
+
+/// Most joints [`Normal::step`] holds at a limit in one step.
+const MAX_HELD: usize = 4;
 
 impl Normal {
     /// Jacobian at the FK in `s` (into `jac`) and the factor; false when singular.
@@ -192,6 +205,7 @@ impl Normal {
         let n = arm.dof();
         debug_assert!(n <= MAX_DOF);
         self.n = n;
+        self.have = 0;
         jacobian(arm, s, jac);
         let j = jac.as_slice();
         let (l, inv) = (&mut self.l, &mut self.inv);
@@ -206,13 +220,20 @@ impl Normal {
     }
 
     /// q ← clamp(q + (JᵀWJ + λ…)⁻¹ JᵀW e) with the factored matrix and its `jac`.
+    ///
+    /// `hold_limits`: the joints this step would carry past a limit are held at it instead, and
+    /// the step is re-solved for the others — the damped least-squares step with those joints
+    /// fixed, so the free joints make up for them (a plain clamp leaves the others where the
+    /// unconstrained step put them). Joints the re-solved step carries past a limit join the
+    /// held ones (three passes, at most [`MAX_HELD`] joints).
     pub(crate) fn step(
-        &self,
+        &mut self,
         arm: &ArmChain,
         jac: &Matrix6xX<f64>,
         w: f64,
         e: &[f64; 6],
         q: &mut [f64],
+        hold_limits: bool,
     ) -> bool {
         let j = jac.as_slice();
         let mut g = [0.0f64; MAX_DOF];
@@ -227,10 +248,119 @@ impl Normal {
         if !ok {
             return false;
         }
+        if hold_limits {
+            let (l, inv, cols, have) = (&self.l, &self.inv, &mut self.inverse, &mut self.have);
+            match self.n {
+                4 => hold_body(l, inv, cols, have, 4, arm, q, &mut g),
+                5 => hold_body(l, inv, cols, have, 5, arm, q, &mut g),
+                6 => hold_body(l, inv, cols, have, 6, arm, q, &mut g),
+                7 => hold_body(l, inv, cols, have, 7, arm, q, &mut g),
+                n => hold_body(l, inv, cols, have, n, arm, q, &mut g),
+            }
+        }
         for (i, qi) in q.iter_mut().enumerate().take(self.n) {
             *qi = (*qi + g[i]).clamp(arm.lower[i], arm.upper[i]);
         }
         true
+    }
+}
+
+/// The step `g` (from `q`, unconstrained on entry) with the joints it carries past a limit held
+/// there: with C those joints and δ their moves to the limit, g = g₀ − A⁻¹E_C μ where
+/// (A⁻¹)_CC μ = g₀_C − δ (the minimiser of the damped quadratic with g_C = δ). Columns of A⁻¹
+/// come from the factor `a` and are kept in `cols` for the other targets of the same factor.
+/// Leaves `g` as it was when the held system is singular or all joints would be held.
+#[inline(always)]
+#[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+fn hold_body(
+    a: &[[f64; MAX_DOF]; MAX_DOF],
+    inv: &[f64; MAX_DOF],
+    cols: &mut [[f64; MAX_DOF]; MAX_DOF],
+    have: &mut u32,
+    n: usize,
+    arm: &ArmChain,
+    q: &[f64],
+    g: &mut [f64; MAX_DOF],
+) {
+    let g0 = *g;
+    let (lo, hi) = (&arm.lower[..n], &arm.upper[..n]);
+    let mut held = [0usize; MAX_HELD];
+    let mut delta = [0.0f64; MAX_HELD];
+    let mut is_held = [false; MAX_DOF];
+    let mut k = 0;
+    for _pass in 0..3 {
+        let k0 = k;
+        for i in 0..n {
+            let x = q[i] + g[i];
+            if k < MAX_HELD && !is_held[i] && (x > hi[i] || x < lo[i]) {
+                is_held[i] = true;
+                held[k] = i;
+                delta[k] = x.clamp(lo[i], hi[i]) - q[i];
+                k += 1;
+                if *have & (1 << i) == 0 {
+                    *have |= 1 << i;
+                    // Column i of A⁻¹: L Lᵀ x = e_i.
+                    let x = &mut cols[i];
+                    x[..n].fill(0.0);
+                    x[i] = 1.0;
+                    substitute(a, inv, n, x);
+                }
+            }
+        }
+        if k == k0 || k == n {
+            return;
+        }
+        // (A⁻¹)_CC μ = g₀_C − δ by Cholesky (the block of an SPD matrix's inverse is SPD).
+        let mut s = [[0.0f64; MAX_HELD]; MAX_HELD];
+        let mut mu = [0.0f64; MAX_HELD];
+        for r in 0..k {
+            for c in 0..r + 1 {
+                s[r][c] = cols[held[c]][held[r]];
+            }
+            mu[r] = g0[held[r]] - delta[r];
+        }
+        for c in 0..k {
+            let mut d = s[c][c];
+            for t in 0..c {
+                d -= s[c][t] * s[c][t];
+            }
+            if d.is_nan() || d <= 1e-300 {
+                return;
+            }
+            let d = d.sqrt();
+            s[c][c] = d;
+            for r in c + 1..k {
+                let mut v = s[r][c];
+                for t in 0..c {
+                    v -= s[r][t] * s[c][t];
+                }
+                s[r][c] = v / d;
+            }
+        }
+        for r in 0..k {
+            let mut v = mu[r];
+            for t in 0..r {
+                v -= s[r][t] * mu[t];
+            }
+            mu[r] = v / s[r][r];
+        }
+        for r in (0..k).rev() {
+            let mut v = mu[r];
+            for t in r + 1..k {
+                v -= s[t][r] * mu[t];
+            }
+            mu[r] = v / s[r][r];
+        }
+        let mut next = g0;
+        for c in 0..k {
+            for i in 0..n {
+                next[i] -= cols[held[c]][i] * mu[c];
+            }
+        }
+        if !next[..n].iter().all(|v| v.is_finite()) {
+            return;
+        }
+        *g = next;
     }
 }
 
@@ -299,21 +429,33 @@ fn solve_body(
         let c = &j[6 * i..6 * i + 6];
         g[i] = c[0] * e[0] + c[1] * e[1] + c[2] * e[2] + c[3] * e3 + c[4] * e4 + c[5] * e5;
     }
+    substitute(a, inv, n, g);
+    g[..n].iter().all(|v| v.is_finite())
+}
+
+/// x ← (L Lᵀ)⁻¹ x for the factor `a` (with its diagonal's reciprocals `inv`) of size `n`.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn substitute(
+    a: &[[f64; MAX_DOF]; MAX_DOF],
+    inv: &[f64; MAX_DOF],
+    n: usize,
+    x: &mut [f64; MAX_DOF],
+) {
     for i in 0..n {
-        let mut x = g[i];
+        let mut v = x[i];
         for k in 0..i {
-            x -= a[i][k] * g[k];
+            v -= a[i][k] * x[k];
         }
-        g[i] = x * inv[i];
+        x[i] = v * inv[i];
     }
     for i in (0..n).rev() {
-        let mut x = g[i];
+        let mut v = x[i];
         for k in i + 1..n {
-            x -= a[k][i] * g[k];
+            v -= a[k][i] * x[k];
         }
-        g[i] = x * inv[i];
+        x[i] = v * inv[i];
     }
-    g[..n].iter().all(|v| v.is_finite())
 }
 
 /// Half the smallest angle between two lattice directions: a lower bound of every direction
@@ -373,7 +515,7 @@ mod tests {
                 let mut normal = Normal::default();
                 assert!(normal.factor(arm, &s, &mut jac, w, lambda));
                 let mut q1 = q.clone();
-                assert!(normal.step(arm, &jac, w, &e, &mut q1));
+                assert!(normal.step(arm, &jac, w, &e, &mut q1, false));
                 // Reference: dense normal equations.
                 let wd = DMatrix::from_diagonal(&DVector::from_vec(vec![
                     1.0,
@@ -413,6 +555,131 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Holding limits: the step equals a dense solve of the damped normal equations with the held
+    /// joints fixed at their limits (the same passes: joints the step carries past a limit join
+    /// the held ones), and where one pass held the joints the plain step clamps, its damped cost
+    /// is no higher than the clamped step's. Configurations at and near the limits, 4 and 7 joints.
+    #[test]
+    fn held_step_solves_the_problem_with_the_held_joints_fixed() {
+        use crate::kinematics::fk_all;
+        use crate::robot::{resolve_robot, Robot, Side};
+        use nalgebra::{DMatrix, DVector};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(22);
+        let (mut held_cases, mut multi, mut compared) = (0, 0, 0);
+        for name in ["g1", "h1", "h1_2"] {
+            let robot = Robot::load(&resolve_robot(name).unwrap()).unwrap();
+            let arm = robot.arm(Side::Left);
+            let n = arm.dof();
+            let mut s = ArmScratch::new(arm);
+            let mut jac = Matrix6xX::zeros(n);
+            for _ in 0..2000 {
+                let q: Vec<f64> = (0..n)
+                    .map(|i| match rng.random_range(0..4) {
+                        0 => arm.lower[i],
+                        1 => arm.upper[i],
+                        2 => arm.upper[i] - rng.random_range(0.0..0.05),
+                        _ => rng.random_range(arm.lower[i]..arm.upper[i]),
+                    })
+                    .collect();
+                let e: [f64; 6] = std::array::from_fn(|_| rng.random_range(-0.08..0.08));
+                let (w, lambda) = (rng.random_range(0.01..0.2), 1e-3);
+                fk_all(arm, &mut s, &q);
+                let mut normal = Normal::default();
+                assert!(normal.factor(arm, &s, &mut jac, w, lambda));
+                let (mut clamped, mut held) = (q.clone(), q.clone());
+                assert!(normal.step(arm, &jac, w, &e, &mut clamped, false));
+                assert!(normal.step(arm, &jac, w, &e, &mut held, true));
+                // Reference: dense damped normal equations, joints fixed as they are held.
+                let mut wd = DVector::from_element(6, 1.0);
+                for r in 3..6 {
+                    wd[r] = w * w;
+                }
+                let j = DMatrix::from_column_slice(6, n, jac.as_slice());
+                let mut a = j.transpose() * DMatrix::from_diagonal(&wd) * &j;
+                for i in 0..n {
+                    a[(i, i)] += lambda * (1.0 + a[(i, i)]);
+                }
+                let mut ew = DVector::from_column_slice(&e);
+                for r in 3..6 {
+                    ew[r] *= w;
+                }
+                let b = j.transpose() * ew;
+                let g0 = a.clone().cholesky().unwrap().solve(&b);
+                let mut g = g0.clone();
+                let mut fixed: Vec<(usize, f64)> = Vec::new();
+                let mut passes = 0;
+                for _ in 0..3 {
+                    let new: Vec<usize> = (0..n)
+                        .filter(|&i| {
+                            let x = q[i] + g[i];
+                            !fixed.iter().any(|f| f.0 == i)
+                                && (x > arm.upper[i] || x < arm.lower[i])
+                        })
+                        .collect();
+                    let room = MAX_HELD - fixed.len();
+                    for &i in new.iter().take(room) {
+                        let x = (q[i] + g[i]).clamp(arm.lower[i], arm.upper[i]);
+                        fixed.push((i, x - q[i]));
+                    }
+                    if new.is_empty() || room == 0 || fixed.len() == n {
+                        break;
+                    }
+                    passes += 1;
+                    let free: Vec<usize> = (0..n)
+                        .filter(|i| !fixed.iter().any(|f| f.0 == *i))
+                        .collect();
+                    let af = DMatrix::from_fn(free.len(), free.len(), |r, c| a[(free[r], free[c])]);
+                    let rhs = DVector::from_fn(free.len(), |r, _| {
+                        b[free[r]] - fixed.iter().map(|&(c, d)| a[(free[r], c)] * d).sum::<f64>()
+                    });
+                    let gf = af.cholesky().unwrap().solve(&rhs);
+                    for (r, &i) in free.iter().enumerate() {
+                        g[i] = gf[r];
+                    }
+                    for &(c, d) in &fixed {
+                        g[c] = d;
+                    }
+                }
+                if passes > 0 {
+                    held_cases += 1;
+                    multi += (passes > 1) as u32;
+                }
+                for i in 0..n {
+                    let want = (q[i] + g[i]).clamp(arm.lower[i], arm.upper[i]);
+                    assert!(
+                        (held[i] - want).abs() < 1e-9 * (1.0 + g0[i].abs()),
+                        "{name} joint {i}: {} vs {want} (held {fixed:?})",
+                        held[i]
+                    );
+                }
+                // One pass holding what the plain step clamps: the clamped step is feasible for
+                // the held problem, whose minimiser is no worse.
+                let clamps: Vec<usize> = (0..n).filter(|&i| clamped[i] != q[i] + g0[i]).collect();
+                let single = passes == 1
+                    && fixed.iter().map(|f| f.0).eq(clamps.iter().copied())
+                    && (0..n)
+                        .all(|i| (q[i] + g[i]) >= arm.lower[i] && (q[i] + g[i]) <= arm.upper[i]);
+                if single {
+                    let cost = |x: &[f64]| {
+                        let d = DVector::from_fn(n, |i, _| x[i] - q[i]);
+                        0.5 * (d.transpose() * &a * &d)[0] - b.dot(&d)
+                    };
+                    let (ch, cc) = (cost(&held), cost(&clamped));
+                    assert!(
+                        ch <= cc + 1e-12 * cc.abs().max(1e-12),
+                        "{name}: {ch} > {cc}"
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        eprintln!("held in {held_cases} steps, {multi} of them in passes after the first; {compared} costs compared");
+        assert!(
+            held_cases > 500 && multi > 10 && compared > 100,
+            "{held_cases} {multi} {compared}"
+        );
     }
 
     /// The planes of a cell hold exactly the directions whose nearest lattice point it is, for

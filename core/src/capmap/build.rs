@@ -29,7 +29,8 @@
 //! rolls beside the tabled one at each direction) that is not reached gets damped least-squares
 //! steps from the seed's configuration into the neighbour bin's exact shape (`boxik`: voxel,
 //! direction cell by its planes, roll interval; up to six steps, each only while the last halved
-//! the residual). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
+//! the residual; joints clamped at their limits, or with [`Frontier::hold_limits`] held there
+//! while the others are re-solved). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
 //! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
 //! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
@@ -146,6 +147,13 @@ pub struct Frontier {
     /// step and a roll step). Maps stored before the option had them (a missing field reads as on).
     #[serde(default = "diagonal_rolls_before_the_option")]
     pub diagonal_rolls: bool,
+    /// Steps hold the joints they would carry past a limit at the limit and re-solve for the
+    /// others (see `Normal::step`), instead of clamping them. Off by default: H1-2's maps gain
+    /// about 2 % bins (G1 1.3 %, H1 0.3 %: bins that need a joint at its limit while the others
+    /// make up for it) and its build takes about 20 % longer. (Not stored when off, so the
+    /// settings keys and files of maps built before the option stay as they were.)
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub hold_limits: bool,
 }
 
 fn diagonal_rolls_before_the_option() -> bool {
@@ -161,6 +169,7 @@ impl Default for Frontier {
             direction_neighbours: 6,
             round_seeds: 1 << 12,
             diagonal_rolls: false,
+            hold_limits: false,
         }
     }
 }
@@ -569,6 +578,8 @@ struct Acc {
     jac: nalgebra::Matrix6xX<f64>,
     jac0: nalgebra::Matrix6xX<f64>,
     normal0: super::boxik::Normal,
+    /// Scratch of the later steps (each at its own configuration).
+    normal1: super::boxik::Normal,
     fk0: ArmScratch,
     /// Bins this thread tried to reach in the current round.
     attempted: Vec<u64>,
@@ -604,6 +615,7 @@ impl Acc {
             jac: nalgebra::Matrix6xX::zeros(dof),
             jac0: nalgebra::Matrix6xX::zeros(dof),
             normal0: super::boxik::Normal::default(),
+            normal1: super::boxik::Normal::default(),
             fk0: ArmScratch::new(ctx.arm),
             attempted: Vec::new(),
             unit_hits: HashSet::default(),
@@ -837,11 +849,25 @@ impl Acc {
                             );
                         }
                         seed_ok
-                            && self
-                                .normal0
-                                .step(arm, &self.jac0, target.w, &e, &mut self.q)
+                            && self.normal0.step(
+                                arm,
+                                &self.jac0,
+                                target.w,
+                                &e,
+                                &mut self.q,
+                                fr.hold_limits,
+                            )
                     } else {
-                        target.step(arm, &self.fk, &mut self.jac, &e, LAMBDA, &mut self.q)
+                        target.step(
+                            arm,
+                            &self.fk,
+                            &mut self.jac,
+                            &e,
+                            LAMBDA,
+                            &mut self.q,
+                            &mut self.normal1,
+                            fr.hold_limits,
+                        )
                     };
                     if !ok {
                         break;
@@ -1591,5 +1617,29 @@ mod tests {
             },
             Frontier::default()
         );
+    }
+
+    /// `hold_limits` is not stored when off, so maps built before it keep their settings keys
+    /// (and cached files); stored as on, it reads back as on and keys another map.
+    #[test]
+    fn hold_limits_keeps_the_keys_of_maps_built_before_it() {
+        let off = serde_json::to_value(Frontier::default()).unwrap();
+        assert!(off.get("hold_limits").is_none(), "{off}");
+        // The key of the default options as computed before the option existed (c27494b).
+        assert_eq!(BuildOptions::default().settings_key(), "fe788667");
+        let on = Frontier {
+            hold_limits: true,
+            ..Frontier::default()
+        };
+        let text = serde_json::to_value(&on).unwrap();
+        assert_eq!(text["hold_limits"], true);
+        assert_eq!(serde_json::from_value::<Frontier>(text).unwrap(), on);
+        let with = BuildOptions {
+            frontier: Some(on),
+            ..BuildOptions::default()
+        };
+        assert_ne!(with.settings_key(), BuildOptions::default().settings_key());
+        let read: Frontier = serde_json::from_value(off).unwrap();
+        assert!(!read.hold_limits);
     }
 }

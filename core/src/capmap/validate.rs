@@ -297,6 +297,7 @@ fn into_bin(
     let mut q = q0.to_vec();
     let mut lambda = 1e-3;
     let mut last = f64::INFINITY;
+    let mut normal = super::boxik::Normal::default();
     for _ in 0..60 {
         let f = fk_all(arm, s, &q);
         if g.discretize_frame(&f) == Some(b) && !coll.check(s, cs) {
@@ -311,7 +312,7 @@ fn into_bin(
         };
         last = cost;
         let before = q.clone();
-        if !target.step(arm, s, jac, &e, lambda, &mut q) || before == q {
+        if !target.step(arm, s, jac, &e, lambda, &mut q, &mut normal, false) || before == q {
             return false;
         }
     }
