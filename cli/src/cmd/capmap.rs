@@ -103,7 +103,7 @@ pub struct FrontierArgs {
     #[arg(long)]
     diagonal_rolls: bool,
     /// Completion steps hold joints at their limits and re-solve for the others instead of
-    /// clamping (about 2 % more bins on H1-2, 1.3 % on G1; H1-2 builds about 20 % longer).
+    /// clamping (1.5–2.4 % more bins on H1-2, 1.0–1.4 % on G1, 0.3 % on H1; up to 20 % longer).
     #[arg(long)]
     hold_limits: bool,
 }

@@ -30,8 +30,9 @@
 //! steps from the seed's configuration into the neighbour bin's exact shape (`boxik`: voxel,
 //! direction cell by its planes, roll interval; up to six steps, each only while the last halved
 //! the residual; joints clamped at their limits, or with [`Frontier::hold_limits`] held there
-//! while the others are re-solved). Each iterate is a configuration: FK, self-collision and D like a uniform sample,
-//! recorded when it lands collision-free in an unreached bin, and seeding the next round. Rounds
+//! while the others are re-solved). Each iterate is a configuration: FK, self-collision and D
+//! like a uniform sample, recorded when it lands collision-free in an unreached bin, and seeding
+//! the next round. Rounds
 //! run until no new bin turns up (a flood fill of bin space through joint space); an unreached bin
 //! gets at most 32 attempts per stage (few reachable bins need more than two, but a cap of two left
 //! 2–5 % of them to the next stage). Completion configurations are not uniform, so they mark their
@@ -148,10 +149,11 @@ pub struct Frontier {
     #[serde(default = "diagonal_rolls_before_the_option")]
     pub diagonal_rolls: bool,
     /// Steps hold the joints they would carry past a limit at the limit and re-solve for the
-    /// others (see `Normal::step`), instead of clamping them. Off by default: H1-2's maps gain
-    /// about 2 % bins (G1 1.3 %, H1 0.3 %: bins that need a joint at its limit while the others
-    /// make up for it) and its build takes about 20 % longer. (Not stored when off, so the
-    /// settings keys and files of maps built before the option stay as they were.)
+    /// others (see `Normal::step`), instead of clamping them. Off by default: the maps gain bins
+    /// that need a joint at its limit while the others make up for it (reference grid to
+    /// 0.05 m × 50 × 8: H1-2 1.5–2.4 %, G1 1.0–1.4 %, H1 0.3–0.4 %), and the builds take up to
+    /// 20 % longer (G1 10 % at the reference grid, H1-2 20 % at 0.04 m). (Not stored when off,
+    /// so the settings keys and files of maps built before the option stay as they were.)
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub hold_limits: bool,
 }
