@@ -93,6 +93,60 @@ fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     a.cross(b).norm().atan2(a.dot(b))
 }
 
+/// Centre direction of cube-map cell (`face`, `a`, `b`) of a `g` × `g` face grid and its
+/// angular radius (a convex spherical quadrilateral: the farthest point is a corner), padded for
+/// rounding in `face_coords`.
+fn cell_cone(face: usize, a: usize, b: usize, g: usize) -> (Vector3<f64>, f64) {
+    let s0 = -1.0 + 2.0 * a as f64 / g as f64;
+    let s1 = -1.0 + 2.0 * (a + 1) as f64 / g as f64;
+    let t0 = -1.0 + 2.0 * b as f64 / g as f64;
+    let t1 = -1.0 + 2.0 * (b + 1) as f64 / g as f64;
+    let c = face_point(face, (s0 + s1) / 2.0, (t0 + t1) / 2.0).normalize();
+    let r = [(s0, t0), (s0, t1), (s1, t0), (s1, t1)]
+        .iter()
+        .map(|&(s, t)| angle(&c, &face_point(face, s, t).normalize()))
+        .fold(0.0, f64::max)
+        + 1e-9;
+    (c, r)
+}
+
+/// Slack of the dot-product prefilter of [`candidates`]: far above the rounding of a dot product
+/// of unit vectors (1e-16), so the prefilter only spares `angle` calls, never changes a list.
+const PREFILTER_SLACK: f64 = 1e-6;
+
+/// Append to `out` the points `j` that can be nearest to a direction within angle `r` of the unit
+/// `c`: angle(c, d_j) − r ≤ angle(u, d_j) ≤ angle(u, d_best) ≤ angle(c, d_best) + r, so those with
+/// angle(c, d_j) ≤ best + 2r (+1e-9). The angles (atan2, exact) are taken only for points whose dot
+/// product with `c` could pass (cosine is decreasing on [0, π]).
+fn candidates(
+    dirs: &[Vector3<f64>],
+    c: &Vector3<f64>,
+    r: f64,
+    out: &mut Vec<u16>,
+    dots: &mut Vec<f64>,
+) {
+    dots.clear();
+    dots.extend(dirs.iter().map(|d| c.dot(d)));
+    let top = dots.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let best = dirs
+        .iter()
+        .zip(dots.iter())
+        .filter(|(_, &x)| x >= top - PREFILTER_SLACK)
+        .map(|(d, _)| angle(c, d))
+        .fold(f64::INFINITY, f64::min);
+    let limit = best + 2.0 * r + 1e-9;
+    let floor = if limit >= std::f64::consts::PI {
+        f64::NEG_INFINITY
+    } else {
+        limit.cos() - PREFILTER_SLACK
+    };
+    for (j, (d, &x)) in dirs.iter().zip(dots.iter()).enumerate() {
+        if x >= floor && angle(c, d) <= limit {
+            out.push(j as u16);
+        }
+    }
+}
+
 impl DirectionLattice {
     /// The lattice of `n` directions (`1 ≤ n ≤ 65535`).
     ///
@@ -183,31 +237,13 @@ impl DirectionLattice {
         let g = ((4.0 * (n as f64).sqrt()).ceil() as usize).clamp(4, 512);
         let mut start = Vec::with_capacity(6 * g * g + 1);
         let mut cands: Vec<u16> = Vec::new();
+        let mut dots = Vec::with_capacity(n);
         start.push(0u32);
         for face in 0..6 {
             for a in 0..g {
                 for b in 0..g {
-                    let s0 = -1.0 + 2.0 * a as f64 / g as f64;
-                    let s1 = -1.0 + 2.0 * (a + 1) as f64 / g as f64;
-                    let t0 = -1.0 + 2.0 * b as f64 / g as f64;
-                    let t1 = -1.0 + 2.0 * (b + 1) as f64 / g as f64;
-                    let c = face_point(face, (s0 + s1) / 2.0, (t0 + t1) / 2.0).normalize();
-                    // Angular radius of the cell (a convex spherical quadrilateral: farthest point
-                    // is a corner), padded for rounding in `face_coords`.
-                    let r = [(s0, t0), (s0, t1), (s1, t0), (s1, t1)]
-                        .iter()
-                        .map(|&(s, t)| angle(&c, &face_point(face, s, t).normalize()))
-                        .fold(0.0, f64::max)
-                        + 1e-9;
-                    let dist: Vec<f64> = self.dirs.iter().map(|d| angle(&c, d)).collect();
-                    let best = dist.iter().copied().fold(f64::INFINITY, f64::min);
-                    // Point j can be nearest to u in the cell only if
-                    // angle(c, d_j) - r <= angle(u, d_j) <= angle(u, d_best) <= best + r.
-                    for (j, &dj) in dist.iter().enumerate() {
-                        if dj <= best + 2.0 * r + 1e-9 {
-                            cands.push(j as u16);
-                        }
-                    }
+                    let (c, r) = cell_cone(face, a, b, g);
+                    candidates(&self.dirs, &c, r, &mut cands, &mut dots);
                     start.push(cands.len() as u32);
                 }
             }
@@ -304,6 +340,34 @@ mod tests {
             assert!(e <= n);
         }
         assert_eq!(equator_count(100), 18);
+    }
+
+    /// The lookup's candidate lists are those of taking every point's angle (the construction
+    /// before the dot-product prefilter), entry for entry.
+    #[test]
+    fn prefiltered_lookup_equals_the_plain_one() {
+        for n in [1, 2, 7, 12, 50, 100, 200, 400] {
+            let l = DirectionLattice::new(n);
+            let g = l.g;
+            let (mut start, mut cands) = (vec![0u32], Vec::new());
+            for face in 0..6 {
+                for a in 0..g {
+                    for b in 0..g {
+                        let (c, r) = cell_cone(face, a, b, g);
+                        let dist: Vec<f64> = l.dirs.iter().map(|d| angle(&c, d)).collect();
+                        let best = dist.iter().copied().fold(f64::INFINITY, f64::min);
+                        for (j, &dj) in dist.iter().enumerate() {
+                            if dj <= best + 2.0 * r + 1e-9 {
+                                cands.push(j as u16);
+                            }
+                        }
+                        start.push(cands.len() as u32);
+                    }
+                }
+            }
+            assert_eq!(l.cell_start, start, "n = {n}");
+            assert_eq!(l.cell_cands, cands, "n = {n}");
+        }
     }
 
     #[test]
