@@ -8,7 +8,8 @@ use capmap_common::project_robot;
 use std::collections::HashSet;
 use trocar::capmap::mirror::BinCoords;
 use trocar::capmap::{
-    build, compare, validate, BuildOptions, BuildReport, CapabilityMap, GridParams, MirroredMap,
+    build, compare, validate, BuildOptions, BuildReport, CapabilityMap, Frontier, GridParams,
+    MirroredMap,
 };
 use trocar::robot::{Robot, Side};
 
@@ -22,6 +23,20 @@ fn coarse(samples: u64) -> BuildOptions {
         samples: Some(samples),
         ..Default::default()
     }
+}
+
+/// The coarse grid built to convergence, the completion's options changed by `tweak`.
+fn converging(tweak: impl FnOnce(&mut Frontier)) -> BuildOptions {
+    let mut o = BuildOptions {
+        samples: None,
+        ..coarse(0)
+    };
+    tweak(
+        o.frontier
+            .as_mut()
+            .expect("the completion is on by default"),
+    );
+    o
 }
 
 /// The left arm's coarse build to convergence with the default options, built once per robot for
@@ -39,11 +54,9 @@ fn converged(name: &str, robot: &Robot) -> BuildReport {
         .or_default()
         .clone();
     slot.get_or_init(|| {
-        let o = BuildOptions {
-            samples: None,
-            ..coarse(0)
-        };
-        build(robot, Side::Left, &o, &|_| {}).unwrap().1
+        build(robot, Side::Left, &converging(|_| {}), &|_| {})
+            .unwrap()
+            .1
     })
     .clone()
 }
@@ -347,13 +360,7 @@ fn diagonal_rolls_cost_many_configurations_for_few_bins() {
         .frontier
         .is_some_and(|fr| !fr.diagonal_rolls));
     let face = converged("h1_2", &robot);
-    let mut o = BuildOptions {
-        samples: None,
-        ..coarse(0)
-    };
-    if let Some(fr) = o.frontier.as_mut() {
-        fr.diagonal_rolls = true;
-    }
+    let o = converging(|fr| fr.diagonal_rolls = true);
     let (_, diagonal) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
     for (r, what) in [(&face, "face only"), (&diagonal, "diagonal rolls")] {
         assert!(r.converged, "{what}: {r:?}");
@@ -383,13 +390,7 @@ fn holding_limits_reaches_bins_clamping_misses() {
         .frontier
         .is_some_and(|fr| !fr.hold_limits));
     let clamped = converged("h1_2", &robot);
-    let mut o = BuildOptions {
-        samples: None,
-        ..coarse(0)
-    };
-    if let Some(fr) = o.frontier.as_mut() {
-        fr.hold_limits = true;
-    }
+    let o = converging(|fr| fr.hold_limits = true);
     let (map, held) = build(&robot, Side::Left, &o, &|_| {}).unwrap();
     assert!(held.converged && clamped.converged, "{held:?}");
     assert!(map.meta().frontier.as_ref().is_some_and(|f| f.hold_limits));

@@ -491,13 +491,36 @@ mod tests {
     use nalgebra::Rotation3;
     use rand::{Rng, SeedableRng};
 
+    /// The damped normal equations (JᵀWJ + λ(I + diag JᵀWJ), JᵀW e) as dense matrices, W the
+    /// position and orientation weights (1, 1, 1, w², w², w²): the reference of the solves.
+    fn dense_normal(
+        jac: &Matrix6xX<f64>,
+        w: f64,
+        lambda: f64,
+        e: &[f64; 6],
+    ) -> (nalgebra::DMatrix<f64>, nalgebra::DVector<f64>) {
+        use nalgebra::{DMatrix, DVector};
+        let n = jac.ncols();
+        let wd =
+            DMatrix::from_diagonal(&DVector::from_vec(vec![1.0, 1.0, 1.0, w * w, w * w, w * w]));
+        let j = DMatrix::from_column_slice(6, n, jac.as_slice());
+        let mut a = j.transpose() * &wd * &j;
+        for i in 0..n {
+            a[(i, i)] += lambda * (1.0 + a[(i, i)]);
+        }
+        let mut ew = DVector::from_column_slice(e);
+        for r in 3..6 {
+            ew[r] *= w;
+        }
+        (a, j.transpose() * ew)
+    }
+
     /// The damped normal-equation step (unrolled paths for 4 and 7 joints, and the generic one)
     /// equals nalgebra's solve of (JᵀWJ + λ(I + diag JᵀWJ)) dq = JᵀW e, clamped to the limits.
     #[test]
     fn normal_step_matches_a_dense_solve() {
         use crate::kinematics::fk_all;
         use crate::robot::{resolve_robot, Robot, Side};
-        use nalgebra::{DMatrix, DVector};
         let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(21);
         for name in ["g1", "h1"] {
             let robot = Robot::load(&resolve_robot(name).unwrap()).unwrap();
@@ -517,24 +540,8 @@ mod tests {
                 let mut q1 = q.clone();
                 assert!(normal.step(arm, &jac, w, &e, &mut q1, false));
                 // Reference: dense normal equations.
-                let wd = DMatrix::from_diagonal(&DVector::from_vec(vec![
-                    1.0,
-                    1.0,
-                    1.0,
-                    w * w,
-                    w * w,
-                    w * w,
-                ]));
-                let j = DMatrix::from_column_slice(6, n, jac.as_slice());
-                let mut a = j.transpose() * &wd * &j;
-                for i in 0..n {
-                    a[(i, i)] += lambda * (1.0 + a[(i, i)]);
-                }
-                let mut ew = DVector::from_column_slice(&e);
-                for r in 3..6 {
-                    ew[r] *= w;
-                }
-                let dq = a.cholesky().unwrap().solve(&(j.transpose() * ew));
+                let (a, b) = dense_normal(&jac, w, lambda, &e);
+                let dq = a.cholesky().unwrap().solve(&b);
                 for i in 0..n {
                     let want = (q[i] + dq[i]).clamp(arm.lower[i], arm.upper[i]);
                     assert!(
@@ -592,20 +599,7 @@ mod tests {
                 assert!(normal.step(arm, &jac, w, &e, &mut clamped, false));
                 assert!(normal.step(arm, &jac, w, &e, &mut held, true));
                 // Reference: dense damped normal equations, joints fixed as they are held.
-                let mut wd = DVector::from_element(6, 1.0);
-                for r in 3..6 {
-                    wd[r] = w * w;
-                }
-                let j = DMatrix::from_column_slice(6, n, jac.as_slice());
-                let mut a = j.transpose() * DMatrix::from_diagonal(&wd) * &j;
-                for i in 0..n {
-                    a[(i, i)] += lambda * (1.0 + a[(i, i)]);
-                }
-                let mut ew = DVector::from_column_slice(&e);
-                for r in 3..6 {
-                    ew[r] *= w;
-                }
-                let b = j.transpose() * ew;
+                let (a, b) = dense_normal(&jac, w, lambda, &e);
                 let g0 = a.clone().cholesky().unwrap().solve(&b);
                 let mut g = g0.clone();
                 let mut fixed: Vec<(usize, f64)> = Vec::new();

@@ -750,9 +750,9 @@ impl Acc {
     /// Frontier unit: for each seed, every neighbour bin of its bin (the 6 face-adjacent voxels,
     /// the nearest lattice directions at the seed bin's roll, and beside it with diagonal rolls;
     /// the two adjacent rolls) that was not reached before the round gets `iterations` damped
-    /// least-squares steps from the seed's configuration towards the neighbour bin. Every iterate is a configuration: FK'd and
-    /// counted as a sample, and recorded (as a targeted sample) when collision-free in a bin not
-    /// reached before the round.
+    /// least-squares steps from the seed's configuration towards the neighbour bin. Every iterate
+    /// is a configuration: FK'd and counted as a sample, and recorded (as a targeted sample) when
+    /// collision-free in a bin not reached before the round.
     fn frontier_unit(&mut self, ctx: &Ctx, fr: &Frontier, seeds: &[Seed], first: u64) {
         let arm = ctx.arm;
         let g = ctx.grid;
