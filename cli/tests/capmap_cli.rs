@@ -26,7 +26,8 @@ fn refused(cache: &Path, args: &[&str], needle: &str) {
 
 const GRID: [&str; 6] = ["--voxel", "0.1", "--directions", "12", "--rolls", "4"];
 
-/// `capmap build --json` of H1 with `samples` at `grid` into `out`, and `extra` options.
+/// `capmap build --json` of H1 with `samples` at `grid` into `out` ("": the cache), and `extra`
+/// options.
 fn build_h1(cache: &Path, out: &str, samples: &str, grid: &[&str], extra: &[&str]) -> Value {
     let mut args = vec![
         "capmap",
@@ -35,10 +36,11 @@ fn build_h1(cache: &Path, out: &str, samples: &str, grid: &[&str], extra: &[&str
         "h1",
         "--samples",
         samples,
-        "--out",
-        out,
         "--json",
     ];
+    if !out.is_empty() {
+        args.extend(["--out", out]);
+    }
     args.extend(grid);
     args.extend(extra);
     json(cache, &args)
@@ -238,4 +240,52 @@ fn bad_input_exits_2_with_one_line() {
         refused(c, args, needle);
     }
     assert!(!cache.join("capmaps").exists());
+}
+
+/// `capmap cache` lists the cache and `--prune` removes only the stale files.
+#[test]
+fn cache_lists_and_prunes_stale_files() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path();
+    let empty = json(cache, &["capmap", "cache", "--json"]);
+    assert_eq!(empty["files"], 0, "{empty}");
+    let built = build_h1(cache, "", "20000", &GRID, &[]);
+    assert!(
+        built["report"]["reachable_bins"].as_u64().unwrap() > 0,
+        "{built}"
+    );
+    let maps = cache.join("capmaps");
+    let damaged = maps.join("h1-0000000000000000-left-v100mm-d12-r4-s00000000-f4.capmap");
+    std::fs::write(&damaged, b"TROCARCMnot a map").unwrap();
+    let listed = json(cache, &["capmap", "cache", "--json"]);
+    assert_eq!(
+        (&listed["files"], &listed["current"], &listed["stale"]),
+        (&2.into(), &1.into(), &1.into()),
+        "{listed}"
+    );
+    let stale = listed["entries"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["status"] == "stale")
+        .unwrap();
+    assert!(
+        stale["reason"].as_str().unwrap().contains("unreadable"),
+        "{stale}"
+    );
+    let text = trocar(cache, &["capmap", "cache"]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        text.contains("1 stale") && text.contains("--prune"),
+        "{text}"
+    );
+    let pruned = json(cache, &["capmap", "cache", "--prune", "--json"]);
+    assert_eq!(pruned["removed"].as_array().unwrap().len(), 1, "{pruned}");
+    assert!(!damaged.exists());
+    let after = json(cache, &["capmap", "cache", "--json"]);
+    assert_eq!(
+        (&after["files"], &after["current"]),
+        (&1.into(), &1.into()),
+        "{after}"
+    );
 }

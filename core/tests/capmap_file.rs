@@ -6,7 +6,7 @@ mod capmap_common;
 use capmap_common::toy_robot;
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use trocar::capmap::cache::{cache_path, load_or_build, CacheOutcome};
+use trocar::capmap::cache::{self, cache_path, load_or_build, CacheOutcome, EntryStatus};
 use trocar::capmap::file::{self, Expect, FORMAT_VERSION};
 use trocar::capmap::{
     build, BuildOptions, CapabilityMap, CapmapError, Frontier, GridParams, Sampler,
@@ -314,4 +314,182 @@ fn builds_are_deterministic_across_thread_counts() {
             "another seed samples other configurations"
         );
     }
+}
+
+/// `bytes` of a map file as written before the header recorded its build revision and settings
+/// key: the two fields blanked (JSON whitespace, same length) and the checksum redone.
+fn without_recorded_settings(bytes: &[u8]) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    for field in [&b"\"build_revision\":"[..], &b"\"settings_key\":"[..]] {
+        let at = b
+            .windows(field.len())
+            .position(|w| w == field)
+            .expect("the header records the field");
+        // The field, its value and the comma after it (neither is the last field).
+        let end = at
+            + b[at..]
+                .iter()
+                .position(|&c| c == b',')
+                .expect("a later field")
+            + 1;
+        b[at..end].fill(b' ');
+    }
+    let mut h = crc32fast::Hasher::new();
+    h.update(&b[..24]);
+    h.update(&[0u8; 4]);
+    h.update(&b[28..]);
+    b[24..28].copy_from_slice(&h.finalize().to_le_bytes());
+    b
+}
+
+/// The cache scan tells every kind of file apart, and `prune` removes exactly the stale ones:
+/// what this trocar can still load through the cache stays.
+#[test]
+fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
+    let robot = toy_robot("scan");
+    let dir = tempfile::tempdir().unwrap();
+    let maps = dir.path().join("capmaps");
+    // (A power of two: one of the counts a header without a recorded key is tried with.)
+    let o = BuildOptions {
+        samples: Some(1 << 18),
+        ..opts()
+    };
+    let (_, out) = load_or_build(dir.path(), &robot, Side::Left, &o, &|_| {}).unwrap();
+    let CacheOutcome::Built { path: current, .. } = out else {
+        panic!("expected a build")
+    };
+    let name = current.file_name().unwrap().to_string_lossy().into_owned();
+    let key = o.settings_key();
+    let bytes = std::fs::read(&current).unwrap();
+    let put = |n: &str, b: &[u8]| {
+        let p = maps.join(n);
+        std::fs::write(&p, b).unwrap();
+        p
+    };
+    let old = without_recorded_settings(&bytes);
+    file::load(&put("probe.bin", &old)).expect("the blanked header still loads");
+    std::fs::remove_file(maps.join("probe.bin")).unwrap();
+    // Named for other settings than its header records.
+    let renamed = put(&name.replace(&key, "deadbeef"), &bytes);
+    // As revision 2 wrote it: no recorded key, named by revision 2's key of its settings.
+    let rev2 = put(&name.replace(&key, &o.settings_key_at(2)), &old);
+    // Another model of the robot (the same name, another hash).
+    let other = toy_robot("scan-other");
+    let (_, out) = load_or_build(dir.path(), &other, Side::Left, &o, &|_| {}).unwrap();
+    let CacheOutcome::Built {
+        path: other_model, ..
+    } = out
+    else {
+        panic!("expected a build")
+    };
+    // Damaged.
+    let mut bad = bytes.clone();
+    let n = bad.len();
+    bad[n / 3] ^= 0x40;
+    let corrupt = put(&name.replace(&key, "0badf11e"), &bad);
+    // Temporary files of saves: one just written (a save may be under way), one an hour old.
+    let fresh_tmp = put(".capmap-fresh.tmp", b"partial");
+    let old_tmp = put(".capmap-old.tmp", b"partial");
+    std::fs::File::options()
+        .write(true)
+        .open(&old_tmp)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(3600))
+        .unwrap();
+    let notes = put("notes.txt", b"mine");
+    // A header without a recorded key whose sample count is not among those tried.
+    let o300 = opts();
+    let m300 = build(&robot, Side::Left, &o300, &|_| {}).unwrap().0;
+    let p300 = cache_path(dir.path(), &robot, Side::Left, &o300);
+    let untold = put(
+        &p300
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .replace(&o300.settings_key(), &o300.settings_key_at(2)),
+        &without_recorded_settings(&file::to_bytes(&m300)),
+    );
+
+    let scan = |named: &dyn Fn(&str) -> Option<Robot>| cache::scan(dir.path(), named).unwrap();
+    let this_model = |n: &str| (n == "toy").then(|| toy_robot("scan"));
+    let entries = scan(&this_model);
+    let status = |p: &std::path::Path| {
+        entries
+            .iter()
+            .find(|e| e.path == p)
+            .unwrap_or_else(|| panic!("{} not listed: {entries:#?}", p.display()))
+            .status
+            .clone()
+    };
+    let reason = |p: &std::path::Path| match status(p) {
+        EntryStatus::Stale(r) | EntryStatus::Unknown(r) => r,
+        EntryStatus::Current => String::new(),
+    };
+    assert_eq!(entries.len(), 9, "{entries:#?}");
+    assert_eq!(status(&current), EntryStatus::Current);
+    assert!(
+        matches!(status(&renamed), EntryStatus::Unknown(_)),
+        "{:?}",
+        status(&renamed)
+    );
+    assert!(matches!(status(&rev2), EntryStatus::Stale(_)));
+    assert!(reason(&rev2).contains("revision 2"), "{}", reason(&rev2));
+    assert!(matches!(status(&other_model), EntryStatus::Stale(_)));
+    assert!(
+        reason(&other_model).contains("another model"),
+        "{}",
+        reason(&other_model)
+    );
+    assert!(matches!(status(&corrupt), EntryStatus::Stale(_)));
+    assert!(
+        reason(&corrupt).contains("unreadable"),
+        "{}",
+        reason(&corrupt)
+    );
+    assert!(matches!(status(&fresh_tmp), EntryStatus::Unknown(_)));
+    assert!(matches!(status(&old_tmp), EntryStatus::Stale(_)));
+    assert!(matches!(status(&notes), EntryStatus::Unknown(_)));
+    assert!(
+        matches!(status(&untold), EntryStatus::Unknown(_)),
+        "{:?}",
+        status(&untold)
+    );
+    // An unknown robot: nothing readable is stale.
+    for e in scan(&|_| None) {
+        if e.robot.is_some() {
+            assert!(matches!(e.status, EntryStatus::Unknown(_)), "{e:?}");
+        }
+    }
+
+    let mut want = vec![rev2.clone(), other_model, corrupt, old_tmp];
+    want.sort();
+    let want_bytes: u64 = want
+        .iter()
+        .map(|p| std::fs::metadata(p).unwrap().len())
+        .sum();
+    let (removed, freed) = cache::prune(&entries).unwrap();
+    assert_eq!(removed, want);
+    assert_eq!(freed, want_bytes);
+    for p in [&current, &renamed, &fresh_tmp, &notes, &untold] {
+        assert!(p.is_file(), "{} removed", p.display());
+    }
+    for p in &want {
+        assert!(!p.exists(), "{} kept", p.display());
+    }
+    let (_, out) = load_or_build(dir.path(), &robot, Side::Left, &o, &|_| {
+        panic!("must not rebuild")
+    })
+    .unwrap();
+    assert!(matches!(out, CacheOutcome::Loaded(_)));
+    // A map cached before the header recorded its key, under this revision's key: current.
+    std::fs::write(&current, &old).unwrap();
+    assert_eq!(
+        cache::scan(dir.path(), &this_model)
+            .unwrap()
+            .into_iter()
+            .find(|e| e.path == current)
+            .unwrap()
+            .status,
+        EntryStatus::Current
+    );
 }

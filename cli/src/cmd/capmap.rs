@@ -9,14 +9,16 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
-use trocar::capmap::cache::{cache_dir, cache_path, load_or_build, CacheOutcome};
+use trocar::capmap::cache::{
+    self, cache_dir, cache_path, load_or_build, CacheOutcome, EntryStatus,
+};
 use trocar::capmap::file::{self, Expect};
 use trocar::capmap::{
     build, validate, BuildEvent, BuildOptions, CapabilityMap, Frontier, GridParams, MirroredMap,
     Sampler,
 };
 use trocar::geometry::pose_from_xyz_quat;
-use trocar::robot::{Robot, Side};
+use trocar::robot::{resolve_robot, Robot, Side};
 
 #[derive(Subcommand)]
 pub enum CapmapCmd {
@@ -32,6 +34,19 @@ pub enum CapmapCmd {
     Plot(PlotArgs),
     /// Full-scale figures: build rate and time, file size, load and query time, recall, precision.
     Bench(BenchArgs),
+    /// The maps cache: every file, whether this trocar still uses it, and (--prune) removing the
+    /// stale ones.
+    Cache(CacheArgs),
+}
+
+#[derive(Args)]
+pub struct CacheArgs {
+    /// Remove the stale files: unreadable, built for another model of their robot or by another
+    /// build revision, or left by an interrupted save. Current and unknown files are kept.
+    #[arg(long)]
+    prune: bool,
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args, Clone)]
@@ -205,6 +220,7 @@ pub fn run(cmd: CapmapCmd) -> Result<()> {
         CapmapCmd::Query(a) => query_cmd(a),
         CapmapCmd::Plot(a) => plot_cmd(a),
         CapmapCmd::Bench(a) => bench_cmd(a),
+        CapmapCmd::Cache(a) => cache_cmd(a),
     }
 }
 
@@ -699,4 +715,61 @@ fn time_queries(map: &CapabilityMap, robot: &Robot, side: Side, n: u64) -> f64 {
     let ns = t.elapsed().as_nanos() as f64 / n.max(1) as f64;
     std::hint::black_box(hits);
     ns
+}
+
+fn cache_cmd(a: CacheArgs) -> Result<()> {
+    let dir = cache_dir();
+    let robot_named = |name: &str| resolve_robot(name).ok().and_then(|p| Robot::load(&p).ok());
+    let entries = cache::scan(&dir, &robot_named)?;
+    let (removed, freed) = if a.prune {
+        cache::prune(&entries)?
+    } else {
+        (Vec::new(), 0)
+    };
+    let count = |f: fn(&EntryStatus) -> bool| entries.iter().filter(|e| f(&e.status)).count();
+    let current = count(|s| matches!(s, EntryStatus::Current));
+    let stale = count(|s| matches!(s, EntryStatus::Stale(_)));
+    let unknown = count(|s| matches!(s, EntryStatus::Unknown(_)));
+    let bytes: u64 = entries.iter().map(|e| e.bytes).sum();
+    if a.json {
+        print_json(&json!({
+            "dir": dir.join("capmaps"),
+            "entries": entries,
+            "files": entries.len(),
+            "bytes": bytes,
+            "current": current,
+            "stale": stale,
+            "unknown": unknown,
+            "pruned": a.prune,
+            "removed": removed,
+            "freed_bytes": freed,
+        }));
+        return Ok(());
+    }
+    println!("{}", dir.join("capmaps").display());
+    for e in &entries {
+        let name = e.path.file_name().unwrap_or_default().to_string_lossy();
+        let mib = e.bytes as f64 / (1u64 << 20) as f64;
+        let (tag, why) = match &e.status {
+            EntryStatus::Current => ("current", String::new()),
+            EntryStatus::Stale(r) => ("stale", format!(": {r}")),
+            EntryStatus::Unknown(r) => ("unknown", format!(": {r}")),
+        };
+        println!("  {tag:<8} {mib:>8.1} MiB  {name}{why}");
+    }
+    println!(
+        "{} files, {:.1} MiB: {current} current, {stale} stale, {unknown} unknown",
+        entries.len(),
+        bytes as f64 / (1u64 << 20) as f64
+    );
+    if a.prune {
+        println!(
+            "removed {} stale files ({:.1} MiB)",
+            removed.len(),
+            freed as f64 / (1u64 << 20) as f64
+        );
+    } else if stale > 0 {
+        println!("(--prune removes the stale files)");
+    }
+    Ok(())
 }

@@ -201,9 +201,22 @@ impl BuildOptions {
     /// A short hash of everything that decides which map these options build (all but the grid,
     /// which names the cache file on its own, and the memory limit), with [`BUILD_REVISION`].
     pub fn settings_key(&self) -> String {
+        self.settings_key_at(BUILD_REVISION)
+    }
+
+    /// [`Self::settings_key`] as build revision `revision` (1 ..= [`BUILD_REVISION`]) computed it:
+    /// how the maps cache tells the files of earlier revisions.
+    ///
+    /// ```
+    /// use trocar::capmap::BuildOptions;
+    /// let o = BuildOptions::default();
+    /// assert_eq!(o.settings_key_at(trocar::capmap::build::BUILD_REVISION), o.settings_key());
+    /// assert_eq!(o.settings_key_at(2), "2c5a2418"); // as revision 2 (commit 9737c3e^) keyed it
+    /// ```
+    pub fn settings_key_at(&self, revision: u32) -> String {
         use sha2::{Digest, Sha256};
         let mut text = serde_json::json!({
-            "revision": BUILD_REVISION,
+            "revision": revision,
             "sampler": self.sampler,
             "seed": self.seed,
             "samples": self.samples,
@@ -212,6 +225,14 @@ impl BuildOptions {
             "max_samples": self.max_samples,
             "frontier": self.frontier,
         });
+        // (Before revision 3 the completion always tried the diagonal rolls and clamped at the
+        // limits, and had no fields for them.)
+        if revision < 3 {
+            if let Some(f) = text.get_mut("frontier").and_then(|f| f.as_object_mut()) {
+                f.remove("diagonal_rolls");
+                f.remove("hold_limits");
+            }
+        }
         // (Only when set, so that the keys of maps cached before the option stay valid.)
         if self.mirrored_draws {
             text["mirrored_draws"] = true.into();
@@ -1459,6 +1480,8 @@ pub fn build(
         reachable_voxels: 0,
         build_seconds: 0.0,
         built_by: format!("trocar {}", env!("CARGO_PKG_VERSION")),
+        build_revision: Some(BUILD_REVISION),
+        settings_key: Some(opts.settings_key()),
         sections: Vec::new(),
     };
     let map = compact(meta, &grid, &acc, t0);
@@ -1643,5 +1666,24 @@ mod tests {
         assert_ne!(with.settings_key(), BuildOptions::default().settings_key());
         let read: Frontier = serde_json::from_value(off).unwrap();
         assert!(!read.hold_limits);
+    }
+
+    /// The keys of earlier revisions as that code computed them (printed by the code of
+    /// 9737c3e^, the last of revision 2): the maps cache tells stale files by them.
+    #[test]
+    fn keys_of_revision_two_are_those_its_code_gave() {
+        let d = BuildOptions::default();
+        assert_eq!(d.settings_key_at(2), "2c5a2418");
+        let samples = BuildOptions {
+            samples: Some(1 << 20),
+            ..BuildOptions::default()
+        };
+        assert_eq!(samples.settings_key_at(2), "e2537c9d");
+        let uniform = BuildOptions {
+            frontier: None,
+            ..BuildOptions::default()
+        };
+        assert_eq!(uniform.settings_key_at(2), "c0c6fbda");
+        assert_eq!(d.settings_key_at(BUILD_REVISION), d.settings_key());
     }
 }

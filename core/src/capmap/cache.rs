@@ -3,12 +3,17 @@
 //! robot model hash × arm × grid × build settings × format version, so each map is built once
 //! and a map built with other settings (or by an earlier build algorithm) is never taken for it.
 
-use super::build::{build, BuildEvent, BuildOptions};
+use super::build::{build, BuildEvent, BuildOptions, Sampler, BUILD_REVISION};
 use super::file::{self, Expect, FORMAT_VERSION};
+use super::grid::GridParams;
 use super::map::CapabilityMap;
+use super::map::MapMeta;
 use super::CapmapError;
 use crate::robot::{Robot, Side};
+use serde::Serialize;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
 
 /// Environment variable overriding the cache directory.
 pub const CACHE_DIR_ENV: &str = "TROCAR_CACHE_DIR";
@@ -26,15 +31,26 @@ pub fn cache_dir() -> PathBuf {
 /// Cache file of a map: keyed by robot name, model hash, arm, grid, build settings
 /// ([`BuildOptions::settings_key`]) and format version.
 pub fn cache_path(dir: &Path, robot: &Robot, side: Side, opts: &BuildOptions) -> PathBuf {
-    dir.join("capmaps").join(format!(
-        "{}-{}-{}-{}-s{}-f{}.capmap",
+    dir.join("capmaps")
+        .join(file_name(robot, side, &opts.grid, &opts.settings_key()))
+}
+
+fn file_name(robot: &Robot, side: Side, grid: &GridParams, settings_key: &str) -> String {
+    format!(
+        "{}{settings_key}-f{FORMAT_VERSION}.capmap",
+        name_prefix(robot, side, grid)
+    )
+}
+
+/// The file name up to the settings key: robot, model hash, arm, grid.
+fn name_prefix(robot: &Robot, side: Side, grid: &GridParams) -> String {
+    format!(
+        "{}-{}-{}-{}-s",
         robot.name(),
         &robot.model_hash[..16.min(robot.model_hash.len())],
         side,
-        opts.grid.key(),
-        opts.settings_key(),
-        FORMAT_VERSION
-    ))
+        grid.key()
+    )
 }
 
 /// How [`load_or_build`] got its map.
@@ -75,4 +91,231 @@ pub fn load_or_build(
     let (map, _) = build(robot, side, opts, progress)?;
     file::save(&map, &path)?;
     Ok((map, CacheOutcome::Built { path, refused }))
+}
+
+/// A file under the cache's `capmaps/` and whether this trocar can still use it.
+#[derive(Debug, Clone, Serialize)]
+pub struct CacheEntry {
+    pub path: PathBuf,
+    pub bytes: u64,
+    /// From the file's header, when it could be read.
+    pub robot: Option<String>,
+    pub arm: Option<Side>,
+    pub grid: Option<GridParams>,
+    pub reachable_bins: Option<u64>,
+    #[serde(flatten)]
+    pub status: EntryStatus,
+}
+
+/// Whether a cached file is still used.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "status", content = "reason", rename_all = "snake_case")]
+pub enum EntryStatus {
+    /// [`load_or_build`] with the settings it was built with finds it and loads it.
+    Current,
+    /// This trocar never loads it again (why).
+    Stale(String),
+    /// Kept: whether it is still used cannot be told (why).
+    Unknown(String),
+}
+
+/// A temporary file of a save is taken for one left by an interrupted save after this long.
+pub const TEMP_FILE_AGE: Duration = Duration::from_secs(600);
+
+/// Every file under `dir/capmaps` (sorted by name), each with its [`EntryStatus`]; `robot_named`
+/// gives the current model of a robot name (None: unknown robot; asked once per name). A file is
+/// *stale* only when this trocar cannot load it again through the cache: unreadable (corrupt,
+/// truncated, another format version), built for another model of its robot, built by another
+/// build revision, or a temporary file older than [`TEMP_FILE_AGE`]. Files whose settings cannot
+/// be told (maps built before the header recorded them with an explicit sample count, files not
+/// named by the cache) are *unknown*, never stale.
+pub fn scan(
+    dir: &Path,
+    robot_named: &dyn Fn(&str) -> Option<Robot>,
+) -> Result<Vec<CacheEntry>, CapmapError> {
+    let maps = dir.join("capmaps");
+    let listing = match std::fs::read_dir(&maps) {
+        Ok(l) => l,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => {
+            return Err(CapmapError::Io {
+                path: maps,
+                source: e,
+            })
+        }
+    };
+    let mut paths = Vec::new();
+    for item in listing {
+        let item = item.map_err(|e| CapmapError::Io {
+            path: maps.clone(),
+            source: e,
+        })?;
+        let meta = item.metadata().map_err(|e| CapmapError::Io {
+            path: item.path(),
+            source: e,
+        })?;
+        if meta.is_file() {
+            paths.push((item.path(), meta));
+        }
+    }
+    paths.sort_by(|a, b| a.0.cmp(&b.0));
+    let mut robots: HashMap<String, Option<Robot>> = HashMap::new();
+    let mut entries = Vec::with_capacity(paths.len());
+    for (path, meta) in paths {
+        let mut e = CacheEntry {
+            bytes: meta.len(),
+            robot: None,
+            arm: None,
+            grid: None,
+            reachable_bins: None,
+            status: EntryStatus::Current,
+            path,
+        };
+        let name = e
+            .path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        e.status = if name.starts_with(".capmap-") && name.ends_with(".tmp") {
+            let age = meta
+                .modified()
+                .ok()
+                .and_then(|t| SystemTime::now().duration_since(t).ok())
+                .unwrap_or_default();
+            if age >= TEMP_FILE_AGE {
+                EntryStatus::Stale("left by an interrupted save".into())
+            } else {
+                EntryStatus::Unknown("a save may be writing it".into())
+            }
+        } else if !name.ends_with(".capmap") {
+            EntryStatus::Unknown("not a capability-map file".into())
+        } else {
+            match file::load(&e.path) {
+                Err(err) => EntryStatus::Stale(format!("unreadable: {err}")),
+                Ok(map) => {
+                    let m = map.meta();
+                    e.robot = Some(m.robot.clone());
+                    e.arm = Some(m.arm);
+                    e.grid = Some(m.grid);
+                    e.reachable_bins = Some(m.reachable_bins);
+                    let robot = robots
+                        .entry(m.robot.clone())
+                        .or_insert_with(|| robot_named(&m.robot));
+                    match robot {
+                        None => EntryStatus::Unknown(format!("robot {} not found", m.robot)),
+                        Some(r) => status_of(r, m, &name),
+                    }
+                }
+            }
+        };
+        entries.push(e);
+    }
+    Ok(entries)
+}
+
+/// The status of a readable map `m` stored as `name`, `robot` being its robot's current model.
+fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
+    if robot.model_hash != m.model_hash {
+        return EntryStatus::Stale(format!(
+            "built for another model of {} ({}; now {})",
+            m.robot,
+            &m.model_hash[..16.min(m.model_hash.len())],
+            &robot.model_hash[..16.min(robot.model_hash.len())]
+        ));
+    }
+    if let Some(r) = m.build_revision.filter(|&r| r != BUILD_REVISION) {
+        return EntryStatus::Stale(format!(
+            "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
+        ));
+    }
+    let prefix = name_prefix(robot, m.arm, &m.grid);
+    let stored_key = name
+        .strip_prefix(&prefix)
+        .and_then(|rest| rest.strip_suffix(&format!("-f{FORMAT_VERSION}.capmap")));
+    let Some(stored_key) = stored_key else {
+        return EntryStatus::Unknown("not named by the cache for its robot, arm and grid".into());
+    };
+    if let Some(k) = &m.settings_key {
+        return if k == stored_key {
+            EntryStatus::Current
+        } else {
+            EntryStatus::Unknown(format!("named for settings s{stored_key}, built with s{k}"))
+        };
+    }
+    // Built before the header recorded its settings key: the settings the header tells, with
+    // the sample counts and completion settings it may have been built with, as each build
+    // revision keyed them.
+    for o in recorded_options(m) {
+        for r in (1..=BUILD_REVISION).rev() {
+            if o.settings_key_at(r) == stored_key {
+                return if r == BUILD_REVISION {
+                    EntryStatus::Current
+                } else {
+                    EntryStatus::Stale(format!(
+                        "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
+                    ))
+                };
+            }
+        }
+    }
+    EntryStatus::Unknown("its build settings cannot be told from its header".into())
+}
+
+/// Build options a header without a settings key may have been built with: the settings it
+/// records, with no sample count or one of the counts the CLI and the main job use (powers of
+/// two, or the uniform count it reached), and without a completion in the header also the
+/// default completion (it may not have started). The first checkpoint and the sample limit are
+/// the defaults (the CLI cannot set them).
+fn recorded_options(m: &MapMeta) -> Vec<BuildOptions> {
+    let Ok(sampler) = m.sampler.parse::<Sampler>() else {
+        return Vec::new();
+    };
+    let base = BuildOptions {
+        grid: m.grid,
+        sampler,
+        seed: m.seed,
+        samples: None,
+        growth_threshold: m.growth_threshold,
+        frontier: m.frontier.clone(),
+        mirrored_draws: m.mirrored_draws,
+        ..BuildOptions::default()
+    };
+    let mut samples: Vec<Option<u64>> = vec![None];
+    samples.extend((10..=40).map(|k| Some(1u64 << k)));
+    if let Some(p) = m.convergence.last() {
+        samples.push(Some(p.uniform_samples));
+    }
+    let frontiers = if m.frontier.is_some() {
+        vec![m.frontier.clone()]
+    } else {
+        vec![None, Some(super::build::Frontier::default())]
+    };
+    let mut out = Vec::new();
+    for f in &frontiers {
+        for &s in &samples {
+            out.push(BuildOptions {
+                samples: s,
+                frontier: f.clone(),
+                ..base.clone()
+            });
+        }
+    }
+    out
+}
+
+/// Remove the stale entries (see [`scan`]); returns the removed paths and their bytes.
+pub fn prune(entries: &[CacheEntry]) -> Result<(Vec<PathBuf>, u64), CapmapError> {
+    let mut removed = Vec::new();
+    let mut bytes = 0;
+    for e in entries {
+        if let EntryStatus::Stale(_) = e.status {
+            std::fs::remove_file(&e.path).map_err(|err| CapmapError::Io {
+                path: e.path.clone(),
+                source: err,
+            })?;
+            removed.push(e.path.clone());
+            bytes += e.bytes;
+        }
+    }
+    Ok((removed, bytes))
 }

@@ -107,6 +107,12 @@ pub struct MapMeta {
     pub build_seconds: f64,
     /// trocar version that built the map.
     pub built_by: String,
+    /// [`super::build::BUILD_REVISION`] of the build (None: built before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub build_revision: Option<u32>,
+    /// [`super::BuildOptions::settings_key`] of the build (None: built before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settings_key: Option<String>,
     pub sections: Vec<Section>,
 }
 
