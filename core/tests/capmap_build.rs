@@ -69,9 +69,11 @@ fn map(robot: &Robot, side: Side, o: &BuildOptions) -> CapabilityMap {
 
 #[test]
 fn recall_precision_and_reach() {
-    // Precision target 0.95 for all three. Regression: with 48 random IK starts H1 (4 DoF) was at
-    // 0.927 — bins its 4-D pose set only clips are hard to enter — and rose with more starts
-    // (256: 0.950, 1024: 0.973), so the misses were the IK's search, not the map.
+    // Precision target 0.95 for all three; held here at 0.99. Regression: with 48 random IK
+    // starts H1 (4 DoF) was at 0.927 — bins its 4-D pose set only clips are hard to enter — and
+    // rose with more starts (256: 0.950, 1024: 0.973), so the misses were the IK's search, not the
+    // map. Likewise H1-2 was at 0.987 with clamped steps only; a second try from each start with
+    // the limits held gives G1 0.997, H1 1.000, H1-2 1.000.
     for name in ["g1", "h1", "h1_2"] {
         let Some(robot) = project_robot(name) else {
             continue;
@@ -91,7 +93,7 @@ fn recall_precision_and_reach() {
             "{name}: mirrored recall {mirrored:?}"
         );
         assert!(
-            precision.fraction >= 0.95,
+            precision.fraction >= 0.99,
             "{name}: precision {precision:?}"
         );
         assert_eq!(beyond.reachable, 0, "{name}: {beyond:?}");

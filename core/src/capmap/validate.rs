@@ -125,8 +125,8 @@ pub fn nth_reachable_bin(map: &CapabilityMap, i: u64) -> Bin {
 /// other representatives, then those of the 26 surrounding voxels, then 1024 random
 /// configurations (a 4-DoF arm clips many bins in slivers that few starts lead into: towards the
 /// bins' inscribed boxes 48 starts solved 0.927 of H1's and 1024 solved 0.973; towards their exact
-/// shapes 1024 solve 1.000); success when an iterate is collision-free and D puts
-/// it in the bin.
+/// shapes 1024 solve 1.000), each with its steps clamped at the joint limits and then with them
+/// held there; success when an iterate is collision-free and D puts it in the bin.
 pub fn precision(map: &CapabilityMap, robot: &Robot, n: u64, seed: u64) -> Precision {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut solver = BinSolver::new(map, robot);
@@ -259,7 +259,11 @@ impl<'a> BinSolver<'a> {
         }
         for (k, q0) in seeds.iter().enumerate() {
             let (s, cs, jac) = (&mut self.s, &mut self.cs, &mut self.jac);
-            if into_bin(arm, &self.coll, s, cs, jac, &target, b, g, q0) {
+            // Clamped steps first, then with the limits held (each solves bins the other
+            // misses: at 0.05 m × 50 × 8, 300 bins, G1 0.993 and 0.983, H1-2 0.987 and 1.000).
+            if into_bin(arm, &self.coll, s, cs, jac, &target, b, g, q0, false)
+                || into_bin(arm, &self.coll, s, cs, jac, &target, b, g, q0, true)
+            {
                 self.solved += 1;
                 self.from_rep += (k == 0 && reps > 0) as u64;
                 return;
@@ -280,7 +284,8 @@ impl<'a> BinSolver<'a> {
     }
 }
 
-/// Box-distance damped least squares from `q0` into bin `b`: true as soon as an iterate is
+/// Box-distance damped least squares from `q0` into bin `b` (steps clamped at the joint limits,
+/// or with `hold_limits` held there: see `boxik::Normal::step`): true as soon as an iterate is
 /// collision-free and in the bin.
 #[allow(clippy::too_many_arguments)]
 fn into_bin(
@@ -293,6 +298,7 @@ fn into_bin(
     b: Bin,
     g: &super::grid::Grid,
     q0: &[f64],
+    hold_limits: bool,
 ) -> bool {
     let mut q = q0.to_vec();
     let mut lambda = 1e-3;
@@ -312,7 +318,7 @@ fn into_bin(
         };
         last = cost;
         let before = q.clone();
-        if !target.step(arm, s, jac, &e, lambda, &mut q, &mut normal, false) || before == q {
+        if !target.step(arm, s, jac, &e, lambda, &mut q, &mut normal, hold_limits) || before == q {
             return false;
         }
     }
