@@ -334,6 +334,22 @@ fn without_recorded_settings(bytes: &[u8]) -> Vec<u8> {
             + 1;
         b[at..end].fill(b' ');
     }
+    rechecksum(b)
+}
+
+/// `bytes` with `from` replaced by `to` (the same length) in the header, checksum redone.
+fn edited(bytes: &[u8], from: &str, to: &str) -> Vec<u8> {
+    assert_eq!(from.len(), to.len());
+    let mut b = bytes.to_vec();
+    let at = b
+        .windows(from.len())
+        .position(|w| w == from.as_bytes())
+        .expect("the header has the text");
+    b[at..at + to.len()].copy_from_slice(to.as_bytes());
+    rechecksum(b)
+}
+
+fn rechecksum(mut b: Vec<u8>) -> Vec<u8> {
     let mut h = crc32fast::Hasher::new();
     h.update(&b[..24]);
     h.update(&[0u8; 4]);
@@ -373,6 +389,21 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     let renamed = put(&name.replace(&key, "deadbeef"), &bytes);
     // As revision 2 wrote it: no recorded key, named by revision 2's key of its settings.
     let rev2 = put(&name.replace(&key, &o.settings_key_at(2)), &old);
+    // Built by a newer build revision, or written in a newer format (another trocar's).
+    let revision = format!(
+        "\"build_revision\":{}",
+        trocar::capmap::build::BUILD_REVISION
+    );
+    let newer = put(
+        &name.replace(&key, "0000beef"),
+        &edited(&bytes, &revision, "\"build_revision\":9"),
+    );
+    let mut future = bytes.clone();
+    future[8..12].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
+    let future = put(&name.replace(&key, "0000f00d"), &rechecksum(future));
+    let mut past = bytes.clone();
+    past[8..12].copy_from_slice(&(FORMAT_VERSION - 1).to_le_bytes());
+    let past = put(&name.replace(&key, "000001d0"), &rechecksum(past));
     // Another model of the robot (the same name, another hash).
     let other = toy_robot("scan-other");
     let (_, out) = load_or_build(dir.path(), &other, Side::Left, &o, &|_| {}).unwrap();
@@ -425,7 +456,7 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         EntryStatus::Stale(r) | EntryStatus::Unknown(r) => r,
         EntryStatus::Current => String::new(),
     };
-    assert_eq!(entries.len(), 9, "{entries:#?}");
+    assert_eq!(entries.len(), 12, "{entries:#?}");
     assert_eq!(status(&current), EntryStatus::Current);
     assert!(
         matches!(status(&renamed), EntryStatus::Unknown(_)),
@@ -434,7 +465,16 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     );
     assert!(matches!(status(&rev2), EntryStatus::Stale(_)));
     assert!(reason(&rev2).contains("revision 2"), "{}", reason(&rev2));
-    assert!(matches!(status(&other_model), EntryStatus::Stale(_)));
+    assert!(matches!(status(&other_model), EntryStatus::Unknown(_)));
+    assert!(matches!(status(&newer), EntryStatus::Unknown(_)));
+    assert!(reason(&newer).contains("newer"), "{}", reason(&newer));
+    assert!(matches!(status(&future), EntryStatus::Unknown(_)));
+    assert!(reason(&future).contains("newer"), "{}", reason(&future));
+    assert!(
+        matches!(status(&past), EntryStatus::Stale(_)),
+        "{:?}",
+        status(&past)
+    );
     assert!(
         reason(&other_model).contains("another model"),
         "{}",
@@ -461,7 +501,7 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         }
     }
 
-    let mut want = vec![rev2.clone(), other_model, corrupt, old_tmp];
+    let mut want = vec![rev2.clone(), corrupt, old_tmp, past];
     want.sort();
     let want_bytes: u64 = want
         .iter()
@@ -470,7 +510,16 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     let (removed, freed) = cache::prune(&entries).unwrap();
     assert_eq!(removed, want);
     assert_eq!(freed, want_bytes);
-    for p in [&current, &renamed, &fresh_tmp, &notes, &untold] {
+    for p in [
+        &current,
+        &renamed,
+        &fresh_tmp,
+        &notes,
+        &untold,
+        &other_model,
+        &newer,
+        &future,
+    ] {
         assert!(p.is_file(), "{} removed", p.display());
     }
     for p in &want {

@@ -41,8 +41,9 @@ pub enum CapmapCmd {
 
 #[derive(Args)]
 pub struct CacheArgs {
-    /// Remove the stale files: unreadable, built for another model of their robot or by another
-    /// build revision, or left by an interrupted save. Current and unknown files are kept.
+    /// Remove the stale files: unreadable (corrupt, truncated, an older format), built by an
+    /// older build revision, or left by an interrupted save. Current and unknown files (maps of
+    /// another model of their robot, of a newer trocar, ...) are kept.
     #[arg(long)]
     prune: bool,
     #[arg(long)]

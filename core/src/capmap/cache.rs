@@ -2,6 +2,8 @@
 //! (`$XDG_CACHE_HOME/trocar`, usually `~/.cache/trocar`), under `capmaps/`, one file per
 //! robot model hash × arm × grid × build settings × format version, so each map is built once
 //! and a map built with other settings (or by an earlier build algorithm) is never taken for it.
+//! [`scan`] tells which files are still used and [`prune`] removes the stale ones (`trocar capmap
+//! cache [--prune]`).
 
 use super::build::{build, BuildEvent, BuildOptions, Sampler, BUILD_REVISION};
 use super::file::{self, Expect, FORMAT_VERSION};
@@ -124,11 +126,13 @@ pub const TEMP_FILE_AGE: Duration = Duration::from_secs(600);
 
 /// Every file under `dir/capmaps` (sorted by name), each with its [`EntryStatus`]; `robot_named`
 /// gives the current model of a robot name (None: unknown robot; asked once per name). A file is
-/// *stale* only when this trocar cannot load it again through the cache: unreadable (corrupt,
-/// truncated, another format version), built for another model of its robot, built by another
-/// build revision, or a temporary file older than [`TEMP_FILE_AGE`]. Files whose settings cannot
-/// be told (maps built before the header recorded them with an explicit sample count, files not
-/// named by the cache) are *unknown*, never stale.
+/// *stale* only when neither this trocar nor a newer one can load it through the cache:
+/// unreadable (corrupt, truncated, an older format version), built by an older build revision
+/// (told by the header, or for headers written before it recorded one by matching the file's
+/// key), or a temporary file older than [`TEMP_FILE_AGE`]. Everything else this trocar does not
+/// load is *unknown* and kept: maps of another model of the robot (another checkout may use
+/// them), of a newer format or revision, of an unknown robot, whose settings cannot be told, or
+/// not named by the cache.
 pub fn scan(
     dir: &Path,
     robot_named: &dyn Fn(&str) -> Option<Robot>,
@@ -191,6 +195,11 @@ pub fn scan(
             EntryStatus::Unknown("not a capability-map file".into())
         } else {
             match file::load(&e.path) {
+                Err(CapmapError::WrongVersion {
+                    found, expected, ..
+                }) if found > expected => EntryStatus::Unknown(format!(
+                    "file format {found}, newer than this trocar's {expected}"
+                )),
                 Err(err) => EntryStatus::Stale(format!("unreadable: {err}")),
                 Ok(map) => {
                     let m = map.meta();
@@ -216,17 +225,26 @@ pub fn scan(
 /// The status of a readable map `m` stored as `name`, `robot` being its robot's current model.
 fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
     if robot.model_hash != m.model_hash {
-        return EntryStatus::Stale(format!(
-            "built for another model of {} ({}; now {})",
+        // (Another checkout, or the robot's files before an edit, may still use it.)
+        return EntryStatus::Unknown(format!(
+            "built for another model of {} ({}; this one is {}): delete it by hand if no other checkout uses it",
             m.robot,
             &m.model_hash[..16.min(m.model_hash.len())],
             &robot.model_hash[..16.min(robot.model_hash.len())]
         ));
     }
-    if let Some(r) = m.build_revision.filter(|&r| r != BUILD_REVISION) {
-        return EntryStatus::Stale(format!(
-            "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
-        ));
+    match m.build_revision {
+        Some(r) if r < BUILD_REVISION => {
+            return EntryStatus::Stale(format!(
+                "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
+            ))
+        }
+        Some(r) if r > BUILD_REVISION => {
+            return EntryStatus::Unknown(format!(
+                "built by build revision {r}, newer than this trocar's {BUILD_REVISION}"
+            ))
+        }
+        _ => {}
     }
     let prefix = name_prefix(robot, m.arm, &m.grid);
     let stored_key = name
