@@ -44,12 +44,17 @@ fn file_name(robot: &Robot, side: Side, grid: &GridParams, settings_key: &str) -
     )
 }
 
+/// The first 16 digits of a model hash, as file names and messages show it.
+fn short_hash(h: &str) -> &str {
+    &h[..16.min(h.len())]
+}
+
 /// The file name up to the settings key: robot, model hash, arm, grid.
 fn name_prefix(robot: &Robot, side: Side, grid: &GridParams) -> String {
     format!(
         "{}-{}-{}-{}-s",
         robot.name(),
-        &robot.model_hash[..16.min(robot.model_hash.len())],
+        short_hash(&robot.model_hash),
         side,
         grid.key()
     )
@@ -229,22 +234,12 @@ fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
         return EntryStatus::Unknown(format!(
             "built for another model of {} ({}; this one is {}): delete it by hand if no other checkout uses it",
             m.robot,
-            &m.model_hash[..16.min(m.model_hash.len())],
-            &robot.model_hash[..16.min(robot.model_hash.len())]
+            short_hash(&m.model_hash),
+            short_hash(&robot.model_hash)
         ));
     }
-    match m.build_revision {
-        Some(r) if r < BUILD_REVISION => {
-            return EntryStatus::Stale(format!(
-                "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
-            ))
-        }
-        Some(r) if r > BUILD_REVISION => {
-            return EntryStatus::Unknown(format!(
-                "built by build revision {r}, newer than this trocar's {BUILD_REVISION}"
-            ))
-        }
-        _ => {}
+    if let Some(other) = m.build_revision.and_then(other_revision) {
+        return other;
     }
     let prefix = name_prefix(robot, m.arm, &m.grid);
     let stored_key = name
@@ -266,17 +261,26 @@ fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
     for o in recorded_options(m) {
         for r in (1..=BUILD_REVISION).rev() {
             if o.settings_key_at(r) == stored_key {
-                return if r == BUILD_REVISION {
-                    EntryStatus::Current
-                } else {
-                    EntryStatus::Stale(format!(
-                        "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
-                    ))
-                };
+                return other_revision(r).unwrap_or(EntryStatus::Current);
             }
         }
     }
     EntryStatus::Unknown("its build settings cannot be told from its header".into())
+}
+
+/// The status of a map built by build revision `r` when it is not this trocar's: an older one's
+/// is stale, a newer one's unknown.
+fn other_revision(r: u32) -> Option<EntryStatus> {
+    use std::cmp::Ordering::*;
+    match r.cmp(&BUILD_REVISION) {
+        Less => Some(EntryStatus::Stale(format!(
+            "built by build revision {r} (this trocar builds revision {BUILD_REVISION})"
+        ))),
+        Greater => Some(EntryStatus::Unknown(format!(
+            "built by build revision {r}, newer than this trocar's {BUILD_REVISION}"
+        ))),
+        Equal => None,
+    }
 }
 
 /// Build options a header without a settings key may have been built with: the settings it
