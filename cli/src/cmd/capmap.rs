@@ -720,6 +720,7 @@ fn time_queries(map: &CapabilityMap, robot: &Robot, side: Side, n: u64) -> f64 {
 
 fn cache_cmd(a: CacheArgs) -> Result<()> {
     let dir = cache_dir();
+    let maps = cache::maps_dir(&dir);
     let robot_named = |name: &str| resolve_robot(name).ok().and_then(|p| Robot::load(&p).ok());
     let entries = cache::scan(&dir, &robot_named)?;
     let (removed, freed) = if a.prune {
@@ -734,7 +735,7 @@ fn cache_cmd(a: CacheArgs) -> Result<()> {
     let bytes: u64 = entries.iter().map(|e| e.bytes).sum();
     if a.json {
         print_json(&json!({
-            "dir": dir.join("capmaps"),
+            "dir": maps,
             "entries": entries,
             "files": entries.len(),
             "bytes": bytes,
@@ -747,27 +748,27 @@ fn cache_cmd(a: CacheArgs) -> Result<()> {
         }));
         return Ok(());
     }
-    println!("{}", dir.join("capmaps").display());
+    let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+    println!("{}", maps.display());
     for e in &entries {
         let name = e.path.file_name().unwrap_or_default().to_string_lossy();
-        let mib = e.bytes as f64 / (1u64 << 20) as f64;
         let (tag, why) = match &e.status {
             EntryStatus::Current => ("current", String::new()),
             EntryStatus::Stale(r) => ("stale", format!(": {r}")),
             EntryStatus::Unknown(r) => ("unknown", format!(": {r}")),
         };
-        println!("  {tag:<8} {mib:>8.1} MiB  {name}{why}");
+        println!("  {tag:<8} {:>8.1} MiB  {name}{why}", mib(e.bytes));
     }
     println!(
         "{} files, {:.1} MiB: {current} current, {stale} stale, {unknown} unknown",
         entries.len(),
-        bytes as f64 / (1u64 << 20) as f64
+        mib(bytes)
     );
     if a.prune {
         println!(
             "removed {} stale files ({:.1} MiB)",
             removed.len(),
-            freed as f64 / (1u64 << 20) as f64
+            mib(freed)
         );
     } else if stale > 0 {
         println!("(--prune removes the stale files)");

@@ -30,11 +30,15 @@ pub fn cache_dir() -> PathBuf {
         .join("trocar")
 }
 
+/// Where the maps of the cache directory `dir` are kept.
+pub fn maps_dir(dir: &Path) -> PathBuf {
+    dir.join("capmaps")
+}
+
 /// Cache file of a map: keyed by robot name, model hash, arm, grid, build settings
 /// ([`BuildOptions::settings_key`]) and format version.
 pub fn cache_path(dir: &Path, robot: &Robot, side: Side, opts: &BuildOptions) -> PathBuf {
-    dir.join("capmaps")
-        .join(file_name(robot, side, &opts.grid, &opts.settings_key()))
+    maps_dir(dir).join(file_name(robot, side, &opts.grid, &opts.settings_key()))
 }
 
 fn file_name(robot: &Robot, side: Side, grid: &GridParams, settings_key: &str) -> String {
@@ -142,7 +146,7 @@ pub fn scan(
     dir: &Path,
     robot_named: &dyn Fn(&str) -> Option<Robot>,
 ) -> Result<Vec<CacheEntry>, CapmapError> {
-    let maps = dir.join("capmaps");
+    let maps = maps_dir(dir);
     let listing = match std::fs::read_dir(&maps) {
         Ok(l) => l,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
