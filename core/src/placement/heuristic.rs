@@ -12,7 +12,15 @@
 //! if the robot has one, takes up what remains).
 
 use super::base_grid::BaseGrid;
+use super::exact::Feasible;
+use super::method::{HumanoidPlacement, Method, Placement, Problem, Status};
+use super::mount::Mount;
+use super::setup::{coverage, infeasible, port_list, Setup};
+use super::PlacementError;
+use crate::robot::Side;
+use crate::task::base_region::BasePose;
 use nalgebra::{Isometry3, Vector3};
+use std::time::Instant;
 
 /// The formula: (ᵂp_B, ψ) from the two arms' tool-base poses and the map centre (left arm, B).
 ///
@@ -74,4 +82,127 @@ pub fn heuristic_heights(grid: &BaseGrid, formula_z_at_h0: f64, h0: f64) -> (f64
     let z_lo = grid.standing_z - grid.crouches.last().copied().unwrap_or(0.0);
     let z = (rel + h).clamp(z_lo, z_stand);
     (h, z)
+}
+
+pub(crate) fn plan_heuristic(
+    problem: &Problem,
+    setups: &[Setup],
+    t: Instant,
+) -> Result<Placement, PlacementError> {
+    let p = problem.procedure;
+    let h0 = problem.targets.h0;
+    // Each humanoid's formula; the shared table height is the mean of what each asks for.
+    let mut bases = Vec::new();
+    let mut wanted = Vec::new();
+    for s in setups {
+        let poses = |side: Side| -> Vec<Isometry3<f64>> {
+            s.ports[side.index()]
+                .map(|p| p.tool_bases().copied().collect())
+                .unwrap_or_default()
+        };
+        let Some((pb, yaw)) = heuristic_formula(
+            &poses(Side::Left),
+            &poses(Side::Right),
+            &s.model.arm(Side::Left).map_centre,
+        ) else {
+            return Ok(infeasible(
+                Method::Heuristic,
+                p,
+                "the heuristic has no targets or no mean tool direction".into(),
+                t,
+            ));
+        };
+        let (h, _) = heuristic_heights(&s.grid, pb.z, h0);
+        wanted.push(h);
+        bases.push((pb, yaw));
+    }
+    let [lo, hi] = p.table.height_range;
+    let table_height = (wanted.iter().sum::<f64>() / wanted.len() as f64).clamp(lo, hi);
+    let mut humanoids: Vec<HumanoidPlacement> = Vec::new();
+    let mut placed_fp: Vec<(crate::robot::Footprint, BasePose)> = Vec::new();
+    for (i, (s, (pb, yaw))) in setups.iter().zip(&bases).enumerate() {
+        let z_lo = s.grid.standing_z - s.grid.crouches.last().copied().unwrap_or(0.0);
+        let z_hi = s.grid.standing_z - s.grid.crouches[0];
+        let z = (pb.z - h0 + table_height).clamp(z_lo, z_hi);
+        let fp = s.model.robot.config.footprint;
+        let feas = Feasible {
+            region: &s.region,
+            footprint: fp,
+            others: &placed_fp,
+            spacing: p.room.robot_spacing,
+        };
+        // The formula's base; when it violates S_B (on the table) or the spacing, the nearest
+        // admissible position with the same yaw (documented deviation, reported in `note`).
+        let Some((x, y, moved)) = nearest_feasible(&feas, pb.x, pb.y, *yaw, 1.5) else {
+            return Ok(infeasible(
+                Method::Heuristic,
+                p,
+                format!(
+                    "humanoid {i} ({}): no admissible base within 1.5 m of the heuristic's ({:.3}, {:.3}) m at yaw {:.1}°",
+                    s.model.name(),
+                    pb.x,
+                    pb.y,
+                    yaw.to_degrees()
+                ),
+                t,
+            ));
+        };
+        let base = BasePose { x, y, z, yaw: *yaw };
+        let note = (moved > 0.0).then(|| {
+            format!(
+                "the formula's base ({:.3}, {:.3}) m violates S_B or the spacing; moved {:.3} m to the nearest admissible position (same yaw)",
+                pb.x, pb.y, moved
+            )
+        });
+        let t_mount = s.model.robot.config.tool_mount.translation;
+        let mounts = [Mount::identity(t_mount), Mount::identity(t_mount)];
+        placed_fp.push((fp, base));
+        humanoids.push(HumanoidPlacement {
+            humanoid: i,
+            robot: s.model.name().to_string(),
+            base: base.into(),
+            mounts,
+            ports: port_list(s),
+            score: None,
+            map_coverage: coverage(s, h0, &base, table_height, &mounts),
+            note,
+        });
+    }
+    Ok(Placement {
+        method: Method::Heuristic,
+        procedure: p.name.clone(),
+        status: Status::Feasible,
+        table_height,
+        humanoids,
+        robots_clear: None,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// The nearest (x, y) to (x0, y0) within `radius` that is feasible at `yaw` (rings of 1 cm), with the
+/// distance moved; (x0, y0) itself when feasible.
+fn nearest_feasible(
+    f: &Feasible,
+    x0: f64,
+    y0: f64,
+    yaw: f64,
+    radius: f64,
+) -> Option<(f64, f64, f64)> {
+    if f.ok(x0, y0, yaw) {
+        return Some((x0, y0, 0.0));
+    }
+    let step = 0.01;
+    let rings = (radius / step).ceil() as usize;
+    for k in 1..=rings {
+        let r = k as f64 * step;
+        let n = ((std::f64::consts::TAU * r / step).ceil() as usize).max(8);
+        for j in 0..n {
+            let a = std::f64::consts::TAU * j as f64 / n as f64;
+            let (x, y) = (x0 + r * a.cos(), y0 + r * a.sin());
+            if f.ok(x, y, yaw) {
+                return Some((x, y, r));
+            }
+        }
+    }
+    None
 }

@@ -28,13 +28,16 @@ pub mod base_grid;
 pub mod decode;
 pub mod evaluate;
 pub mod exact;
+mod exact_planner;
 pub mod heuristic;
 pub mod method;
 pub mod mount;
 pub mod plot;
 pub mod report;
+mod setup;
 pub mod targets;
 pub mod vote;
+mod voting;
 
 use crate::capmap::{Bin, CapabilityMap, CapmapError};
 use crate::kinematics::{ArmChain, Frame, SelfCollision};

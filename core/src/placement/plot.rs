@@ -6,6 +6,10 @@
 //! plotters. Text needs a TrueType font; one is looked for in the usual system places, and without
 //! one the figure is drawn without text.
 
+use super::method::{Method, Placement, PlanOptions, Problem};
+use super::setup::{decoded, setups};
+use super::PlacementError;
+use crate::robot::Side;
 use nalgebra::Vector2;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -274,4 +278,132 @@ pub fn write_png(fig: &Figure, path: &Path) -> Result<(), String> {
     let _ = lw;
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// The floor figure of a placement: tiles = the best vote count (Base+Mount votes, best yaw) of each
+/// floor cell at the placement's table height, relative to each humanoid's best; the bases, ports,
+/// table and patient.
+pub fn floor_figure(
+    problem: &Problem,
+    opts: &PlanOptions,
+    placement: &Placement,
+    title: &str,
+) -> Result<Figure, PlacementError> {
+    let p = problem.procedure;
+    let h0 = problem.targets.h0;
+    let vote_opts = PlanOptions {
+        method: Method::BaseMount,
+        ..opts.clone()
+    };
+    let setups = setups(problem, &vote_opts)?;
+    let best = decoded(&setups, h0, &vote_opts);
+    let h = if placement.table_height.is_finite() {
+        placement.table_height
+    } else {
+        p.table.default_height
+    };
+    let mut tiles = Vec::new();
+    for (s, b) in setups.iter().zip(&best) {
+        let g = &s.grid;
+        let i = g
+            .table_heights
+            .iter()
+            .enumerate()
+            .min_by(|a, b| (a.1 - h).abs().total_cmp(&(b.1 - h).abs()))
+            .map_or(0, |x| x.0);
+        let mut cell: std::collections::BTreeMap<(u16, u16), u64> = Default::default();
+        for (rel, _) in g.rel_bins_for_table(i) {
+            if rel >= g.n_rel {
+                continue;
+            }
+            for pl in 0..g.planar_len() {
+                let sc = b[g.join(pl, rel)].score;
+                if sc > 0 {
+                    let [ix, iy, _] = g.planar_cell(pl);
+                    let e = cell.entry((ix, iy)).or_insert(0);
+                    *e = (*e).max(sc);
+                }
+            }
+        }
+        let max = cell.values().copied().max().unwrap_or(1).max(1) as f64;
+        for ((ix, iy), v) in cell {
+            tiles.push(Tile {
+                x: g.x0 + (ix as f64 + 0.5) * g.step,
+                y: g.y0 + (iy as f64 + 0.5) * g.step,
+                size: g.step,
+                value: v as f64 / max,
+            });
+        }
+    }
+    let wt = p.world_from_table(h)?;
+    let top = p.table.top;
+    let table = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .map(|&(a, b)| {
+            let q = wt * nalgebra::Point3::new(a * top.length / 2.0, b * top.width / 2.0, 0.0);
+            Vector2::new(q.x, q.y)
+        })
+        .collect();
+    let patient = p
+        .patient
+        .iter()
+        .map(|b| {
+            let (mut lo, mut hi) = (
+                Vector2::repeat(f64::INFINITY),
+                Vector2::repeat(f64::NEG_INFINITY),
+            );
+            for c in b.solid.aabb_corners() {
+                let q = wt * nalgebra::Point3::from(c);
+                lo = lo.inf(&Vector2::new(q.x, q.y));
+                hi = hi.sup(&Vector2::new(q.x, q.y));
+            }
+            [lo, Vector2::new(hi.x, lo.y), hi, Vector2::new(lo.x, hi.y)]
+        })
+        .collect();
+    let placed = p.placed(h)?;
+    let ports = placed
+        .ports
+        .iter()
+        .map(|port| PortMark {
+            position: Vector2::new(port.rcm.x, port.rcm.y),
+            caption: format!(
+                "{}{}",
+                port.id,
+                if port.arm == Side::Left { "L" } else { "R" }
+            ),
+            endoscope: p.tools.get(&port.tool).is_some_and(|t| t.is_passive()),
+        })
+        .collect();
+    let bases = placement
+        .humanoids
+        .iter()
+        .zip(&setups)
+        .map(|(hp, s)| {
+            let fp = s.model.robot.config.footprint;
+            let rect = hp.base.pose().footprint_rect(&fp);
+            let m = |i: usize| {
+                let d = hp.mounts[i].rpy_deg();
+                format!("({:.0},{:.0})", d[1], d[2])
+            };
+            BaseMark {
+                corners: rect.corners(),
+                position: Vector2::new(hp.base.x, hp.base.y),
+                yaw: hp.base.yaw,
+                caption: format!("#{} L{} R{}", hp.humanoid, m(0), m(1)),
+            }
+        })
+        .collect();
+    Ok(Figure {
+        title: title.to_string(),
+        tiles,
+        table,
+        patient,
+        bases,
+        ports,
+        notes: vec![format!(
+            "{} — table height {:.3} m; tiles: best Base+Mount vote count per floor cell (blue high, red low); mounts (pitch, yaw) deg",
+            placement.method.label(),
+            h
+        )],
+    })
 }
