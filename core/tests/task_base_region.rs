@@ -194,7 +194,7 @@ fn grid_cells_are_admissible() {
     assert!(xy.len() > cells.len());
     let wide = BaseRegion {
         table_clearance: 0.5,
-        ..region
+        ..region.clone()
     };
     assert!(wide.grid(0.1, &yaws).unwrap().len() < cells.len());
     assert!(region.grid(0.0, &yaws).is_err() && region.grid(f64::NAN, &yaws).is_err());

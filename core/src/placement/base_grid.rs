@@ -7,9 +7,10 @@
 //! c = c_lo + j·Δ, r = (z_stand − c_lo − h_lo) − (i + j)·Δ, so relative-height bin k = i + j
 //! (one bin per table height when the robot does not crouch). The chosen table height is reported.
 //!
-//! Planar cells are `step` squares on a window around the targets (clipped to the room); a cell is
-//! kept with yaw ψ when the footprint at its centre passes [`BaseRegion::admits_planar`] (inside the
-//! room, `table_clearance` from the table and patient outline — which does not depend on h).
+//! Planar cells are `step` squares on a window around the targets (clipped to the room). Each cell
+//! (x, y, ψ) records at which (table height, crouch) pairs S_B admits it ([`BaseRegion::admits_at`]:
+//! under the 3D stance rule the body must clear the top at that height); a cell is kept when some
+//! pair admits it, and [`BaseGrid::admits`] answers for a base bin at a table height.
 //! Base-bin index `m = planar · n_rel + k`.
 
 use super::PlacementError;
@@ -17,6 +18,7 @@ use crate::robot::RobotConfig;
 use crate::task::base_region::{BasePose, BaseRegion, Rect2};
 use crate::task::procedure::Procedure;
 use nalgebra::Vector2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Resolution of the base bins.
@@ -94,6 +96,8 @@ pub struct BaseGrid {
     planar_index: Vec<u32>,
     /// Compact planar cells (ix, iy, b).
     planar: Vec<[u16; 3]>,
+    /// Per planar cell: bit `i · crouches + j` set when S_B admits it at table height i, crouch j.
+    admitted: Vec<u64>,
 }
 
 /// Marks an inadmissible planar cell.
@@ -166,19 +170,52 @@ impl BaseGrid {
         let table_heights = levels(table_range);
         let crouches = levels(crouch_range);
         let n_rel = table_heights.len() + crouches.len() - 1;
-        // Yaw-major: the votes of one (target, mount, yaw) touch one contiguous block.
-        let mut planar_index = vec![NONE; nx * ny * n_yaw];
-        let mut planar = Vec::new();
-        for (b, &yaw) in yaws.iter().enumerate() {
-            for ix in 0..nx {
-                for iy in 0..ny {
-                    let x = lo.x + (ix as f64 + 0.5) * step;
-                    let y = lo.y + (iy as f64 + 0.5) * step;
-                    if region.contains_xy(x, y) && region.admits_planar(x, y, yaw) {
-                        planar_index[(b * nx + ix) * ny + iy] = planar.len() as u32;
-                        planar.push([ix as u16, iy as u16, b as u16]);
+        if table_heights.len() * crouches.len() > 64 {
+            return Err(PlacementError::options(
+                "grid.height_step",
+                format!(
+                    "{} table heights × {} crouch levels is more than 64 combinations",
+                    table_heights.len(),
+                    crouches.len()
+                ),
+            ));
+        }
+        // Which (table height, crouch) pairs admit each cell, yaw-major (the votes of one
+        // (target, mount, yaw) touch one contiguous block).
+        let admit = |c: usize| -> u64 {
+            let (b, ix, iy) = (c / (nx * ny), (c / ny) % nx, c % ny);
+            let x = lo.x + (ix as f64 + 0.5) * step;
+            let y = lo.y + (iy as f64 + 0.5) * step;
+            if !region.contains_xy(x, y) {
+                return 0;
+            }
+            let mut mask = 0u64;
+            for (i, &h) in table_heights.iter().enumerate() {
+                for (j, &crouch) in crouches.iter().enumerate() {
+                    let z = standing_z - crouch;
+                    let pose = BasePose {
+                        x,
+                        y,
+                        z,
+                        yaw: yaws[b],
+                    };
+                    if region.admits_at(&pose, h) {
+                        mask |= 1 << (i * crouches.len() + j);
                     }
                 }
+            }
+            mask
+        };
+        let masks: Vec<u64> = (0..n_yaw * nx * ny).into_par_iter().map(admit).collect();
+        let mut planar_index = vec![NONE; nx * ny * n_yaw];
+        let mut planar = Vec::new();
+        let mut admitted = Vec::new();
+        for (c, &mask) in masks.iter().enumerate() {
+            if mask != 0 {
+                let (b, ix, iy) = (c / (nx * ny), (c / ny) % nx, c % ny);
+                planar_index[c] = planar.len() as u32;
+                planar.push([ix as u16, iy as u16, b as u16]);
+                admitted.push(mask);
             }
         }
         if planar.len() > (u32::MAX as usize) / n_rel.max(1) / 2 {
@@ -201,6 +238,7 @@ impl BaseGrid {
             n_rel,
             planar_index,
             planar,
+            admitted,
         })
     }
 
@@ -301,6 +339,17 @@ impl BaseGrid {
             z: self.rel_height(k) + h,
             yaw,
         }
+    }
+
+    /// Whether S_B admits base bin m with the table at height index `i` (the bin's relative height
+    /// must be one of that table height's crouch levels).
+    #[inline]
+    pub fn admits(&self, m: usize, i: usize) -> bool {
+        let (p, k) = self.split(m);
+        let Some(j) = k.checked_sub(i) else {
+            return false;
+        };
+        j < self.crouches.len() && self.admitted[p] >> (i * self.crouches.len() + j) & 1 == 1
     }
 
     /// The window's floor rectangle.

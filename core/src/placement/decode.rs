@@ -3,14 +3,13 @@
 //! max_m (max_n H^L[m, n] + max_n H^R[m, n]).
 //!
 //! Beyond one humanoid: the humanoids of a procedure share the table, hence its height, and must keep
-//! their footprints `robot_spacing` apart. [`choose`] picks, over the table heights, the bins of all
+//! their bodies (or footprints) `robot_spacing` apart. [`choose`] picks, over the table heights, the bins of all
 //! humanoids that maximize the summed score subject to the spacing (exact for two humanoids over the
 //! top-K bins of each; greedy in humanoid order beyond two).
 
 use super::base_grid::BaseGrid;
 use super::vote::ScoreMatrix;
-use crate::robot::Footprint;
-use crate::task::base_region::{bases_clear, BasePose};
+use crate::task::base_region::{BasePose, BaseRegion};
 
 /// The best mounts of one base bin and their summed score.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -77,7 +76,8 @@ pub fn decode_bimanual(hl: &ScoreMatrix, hr: &ScoreMatrix) -> (usize, usize, usi
 pub struct HumanoidCells<'a> {
     pub grid: &'a BaseGrid,
     pub best: &'a [CellBest],
-    pub footprint: Footprint,
+    /// S_B of the humanoid (its body or footprint keeps the robot spacing).
+    pub region: &'a BaseRegion,
 }
 
 /// The chosen table height and base bin of every humanoid.
@@ -102,7 +102,7 @@ fn top(h: &HumanoidCells, i: usize, table_height: f64, k: usize) -> Vec<(u64, us
         for p in 0..g.planar_len() {
             let m = g.join(p, rel);
             let s = h.best[m].score;
-            if s > 0 {
+            if s > 0 && g.admits(m, i) {
                 v.push((s, m, g.base_pose(m, table_height)));
             }
         }
@@ -145,11 +145,9 @@ pub fn choose_at(
         return None;
     }
     let clear = |a: (usize, &BasePose), b: (usize, &BasePose)| {
-        bases_clear(
-            (&humanoids[a.0].footprint, a.1),
-            (&humanoids[b.0].footprint, b.1),
-            spacing,
-        )
+        humanoids[a.0]
+            .region
+            .clear_of(a.1, humanoids[b.0].region, b.1, spacing)
     };
     let pick: Option<(u64, Vec<usize>)> = if tops.len() == 2 {
         let mut pb: Option<(u64, Vec<usize>)> = None;
@@ -218,7 +216,7 @@ pub fn best_cells(h: &HumanoidCells, i: usize, n: usize) -> Vec<(usize, u64)> {
         }
         for p in 0..g.planar_len() {
             let m = g.join(p, rel);
-            if h.best[m].score > 0 {
+            if h.best[m].score > 0 && g.admits(m, i) {
                 v.push((m, h.best[m].score));
             }
         }

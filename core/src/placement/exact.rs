@@ -17,9 +17,9 @@
 //! then a continuous pattern search (compass moves in x, y, ψ, halving the steps to millimetres and
 //! tenths of a degree). The objective is piecewise constant, so only strict improvements move.
 //!
-//! **(c) Joint placement.** All humanoids share the table height; footprints stay `robot_spacing`
-//! apart ([`crate::task::base_region::bases_clear`]) and inside S_B (which keeps them off the table
-//! and patient outline); and no arm or tool of one robot overlaps another robot's at the chosen
+//! **(c) Joint placement.** All humanoids share the table height; bodies stay `robot_spacing`
+//! apart ([`crate::task::base_region::BaseRegion::clear_of`]) and inside S_B (which keeps them off
+//! the table and patient); and no arm or tool of one robot overlaps another robot's at the chosen
 //! configuration — each used arm at an IK solution for its port's central target, links as capsules
 //! between joint origins (radius `arm_radius`), the tool as a capsule from t0 to the RCM.
 
@@ -28,8 +28,8 @@ use super::mount::{MountSet, MAX_MOUNTS};
 use super::targets::PortTargets;
 use super::{rz_t_mul, ArmModel, RobotModel};
 use crate::kinematics::{fk_all, ArmScratch};
-use crate::robot::{Footprint, Side};
-use crate::task::base_region::{bases_clear, BasePose, BaseRegion};
+use crate::robot::Side;
+use crate::task::base_region::{BasePose, BaseRegion};
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -263,24 +263,29 @@ impl<'a> HumanoidObjective<'a> {
     }
 }
 
-/// Planar feasibility of a humanoid's base: inside S_B and clear of the other humanoids.
+/// Feasibility of a humanoid's base with the table at `table_height`: inside S_B and clear of the
+/// other humanoids.
 pub struct Feasible<'a> {
     pub region: &'a BaseRegion,
-    pub footprint: Footprint,
-    pub others: &'a [(Footprint, BasePose)],
+    pub table_height: f64,
+    pub others: &'a [(&'a BaseRegion, BasePose)],
     pub spacing: f64,
 }
 
 impl Feasible<'_> {
-    pub fn ok(&self, x: f64, y: f64, yaw: f64) -> bool {
-        if !self.region.admits_planar(x, y, yaw) {
-            return false;
-        }
-        let me = BasePose { x, y, z: 0.0, yaw };
-        self.others.iter().all(|(fp, b)| {
-            let b0 = BasePose { z: 0.0, ..*b };
-            bases_clear((&self.footprint, &me), (fp, &b0), self.spacing)
-        })
+    /// Base (x, y, ψ) at relative height r = z_B − h.
+    pub fn ok(&self, x: f64, y: f64, yaw: f64, r: f64) -> bool {
+        let me = BasePose {
+            x,
+            y,
+            z: r + self.table_height,
+            yaw,
+        };
+        self.region.admits_at(&me, self.table_height)
+            && self
+                .others
+                .iter()
+                .all(|(region, b)| self.region.clear_of(&me, region, b, self.spacing))
     }
 }
 
@@ -302,7 +307,11 @@ fn evaluate_all(
     r: f64,
 ) -> Vec<Option<Candidate>> {
     pts.par_iter()
-        .map(|&(x, y, yaw)| feasible.ok(x, y, yaw).then(|| obj.evaluate(x, y, yaw, r)))
+        .map(|&(x, y, yaw)| {
+            feasible
+                .ok(x, y, yaw, r)
+                .then(|| obj.evaluate(x, y, yaw, r))
+        })
         .collect()
 }
 

@@ -13,7 +13,7 @@ use super::setup::{
 };
 use super::targets::PortTargets;
 use super::PlacementError;
-use crate::task::base_region::{bases_clear, BasePose};
+use crate::task::base_region::BasePose;
 use std::time::Instant;
 
 pub(crate) fn plan_exact(
@@ -85,7 +85,7 @@ pub(crate) fn plan_exact(
             }
             let feas = Feasible {
                 region: &s.region,
-                footprint: s.model.robot.config.footprint,
+                table_height: h,
                 others: &[],
                 spacing,
             };
@@ -158,7 +158,11 @@ pub(crate) fn plan_exact(
             );
             let old: f64 = combo.iter().map(|c| c.score).sum();
             let new: f64 = trial.iter().map(|c| c.score).sum();
-            if new > old + 1e-12 && combo_clear(setups, &trial, h0, h2, eo) {
+            let admitted = setups
+                .iter()
+                .zip(&trial)
+                .all(|(s, c)| s.region.admits_at(&candidate_base(c, h2), h2));
+            if admitted && new > old + 1e-12 && combo_clear(setups, &trial, h0, h2, eo) {
                 combo = trial;
                 table_height = h2;
                 break;
@@ -273,15 +277,10 @@ fn best_combo(
         let combo: Vec<Candidate> = idx.iter().enumerate().map(|(hi, &k)| per[hi][k]).collect();
         let spaced = (0..combo.len()).all(|a| {
             (a + 1..combo.len()).all(|b| {
-                bases_clear(
-                    (
-                        &setups[a].model.robot.config.footprint,
-                        &candidate_base(&combo[a], h),
-                    ),
-                    (
-                        &setups[b].model.robot.config.footprint,
-                        &candidate_base(&combo[b], h),
-                    ),
+                setups[a].region.clear_of(
+                    &candidate_base(&combo[a], h),
+                    &setups[b].region,
+                    &candidate_base(&combo[b], h),
                     spacing,
                 )
             })
@@ -310,16 +309,11 @@ fn refine_jointly(
     for hi in 0..combo.len() {
         let others: Vec<_> = (0..combo.len())
             .filter(|&j| j != hi)
-            .map(|j| {
-                (
-                    setups[j].model.robot.config.footprint,
-                    candidate_base(&combo[j], h),
-                )
-            })
+            .map(|j| (&setups[j].region, candidate_base(&combo[j], h)))
             .collect();
         let feas = Feasible {
             region: &setups[hi].region,
-            footprint: setups[hi].model.robot.config.footprint,
+            table_height: h,
             others: &others,
             spacing,
         };

@@ -18,7 +18,7 @@ use super::mount::Mount;
 use super::setup::{coverage, infeasible, port_list, Setup};
 use super::PlacementError;
 use crate::robot::Side;
-use crate::task::base_region::BasePose;
+use crate::task::base_region::{BasePose, BaseRegion};
 use nalgebra::{Isometry3, Vector3};
 use std::time::Instant;
 
@@ -119,21 +119,21 @@ pub(crate) fn plan_heuristic(
     let [lo, hi] = p.table.height_range;
     let table_height = (wanted.iter().sum::<f64>() / wanted.len() as f64).clamp(lo, hi);
     let mut humanoids: Vec<HumanoidPlacement> = Vec::new();
-    let mut placed_fp: Vec<(crate::robot::Footprint, BasePose)> = Vec::new();
+    let mut placed: Vec<(&BaseRegion, BasePose)> = Vec::new();
     for (i, (s, (pb, yaw))) in setups.iter().zip(&bases).enumerate() {
         let z_lo = s.grid.standing_z - s.grid.crouches.last().copied().unwrap_or(0.0);
         let z_hi = s.grid.standing_z - s.grid.crouches[0];
         let z = (pb.z - h0 + table_height).clamp(z_lo, z_hi);
-        let fp = s.model.robot.config.footprint;
         let feas = Feasible {
             region: &s.region,
-            footprint: fp,
-            others: &placed_fp,
+            table_height,
+            others: &placed,
             spacing: p.room.robot_spacing,
         };
         // The formula's base; when it violates S_B (on the table) or the spacing, the nearest
         // admissible position with the same yaw (documented deviation, reported in `note`).
-        let Some((x, y, moved)) = nearest_feasible(&feas, pb.x, pb.y, *yaw, 1.5) else {
+        let Some((x, y, moved)) = nearest_feasible(&feas, pb.x, pb.y, *yaw, z - table_height, 1.5)
+        else {
             return Ok(infeasible(
                 Method::Heuristic,
                 p,
@@ -156,7 +156,7 @@ pub(crate) fn plan_heuristic(
         });
         let t_mount = s.model.robot.config.tool_mount.translation;
         let mounts = [Mount::identity(t_mount), Mount::identity(t_mount)];
-        placed_fp.push((fp, base));
+        placed.push((&s.region, base));
         humanoids.push(HumanoidPlacement {
             humanoid: i,
             robot: s.model.name().to_string(),
@@ -186,9 +186,10 @@ fn nearest_feasible(
     x0: f64,
     y0: f64,
     yaw: f64,
+    r: f64,
     radius: f64,
 ) -> Option<(f64, f64, f64)> {
-    if f.ok(x0, y0, yaw) {
+    if f.ok(x0, y0, yaw, r) {
         return Some((x0, y0, 0.0));
     }
     let step = 0.01;
@@ -199,7 +200,7 @@ fn nearest_feasible(
         for j in 0..n {
             let a = std::f64::consts::TAU * j as f64 / n as f64;
             let (x, y) = (x0 + r * a.cos(), y0 + r * a.sin());
-            if f.ok(x, y, yaw) {
+            if f.ok(x, y, yaw, r) {
                 return Some((x, y, r));
             }
         }

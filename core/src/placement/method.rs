@@ -30,7 +30,7 @@ use super::vote::Weighting;
 use super::PlacementError;
 use super::RobotModel;
 use crate::robot::Side;
-use crate::task::base_region::BasePose;
+use crate::task::base_region::{BasePose, StanceRule};
 use crate::task::procedure::Procedure;
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
@@ -121,6 +121,8 @@ pub struct PlanOptions {
     /// Pool factor of the map voxels in the votes (0: the largest with pooled voxels no bigger than
     /// a base cell; 1: exact).
     pub vote_pool: u32,
+    /// How S_B keeps the robot's body off the table and patient (every method).
+    pub stance: StanceRule,
 }
 
 impl Default for PlanOptions {
@@ -136,6 +138,7 @@ impl Default for PlanOptions {
             vote_targets: 64,
             vote_candidates: 4,
             vote_pool: 0,
+            stance: StanceRule::default(),
         }
     }
 }

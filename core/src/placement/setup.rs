@@ -12,7 +12,7 @@ use super::targets::PortTargets;
 use super::vote::{vote_with, voters, ScoreMatrix, VoteInput};
 use super::{PlacementError, RobotModel};
 use crate::robot::Side;
-use crate::task::base_region::{BasePose, BaseRegion, Rect2};
+use crate::task::base_region::{BasePose, BaseRegion, Rect2, StanceRule};
 use crate::task::procedure::Procedure;
 use nalgebra::Vector2;
 use std::time::Instant;
@@ -64,7 +64,10 @@ pub(crate) fn setups<'a>(
     let mut out = Vec::new();
     for (h, model) in problem.robots.iter().enumerate() {
         let cfg = &model.robot.config;
-        let region = BaseRegion::for_robot(p, h0, cfg)?;
+        let region = match opts.stance {
+            StanceRule::Body => BaseRegion::for_robot(p, h0, cfg)?.with_body(&model.robot, p),
+            StanceRule::Footprint => BaseRegion::for_robot(p, h0, cfg)?,
+        };
         // S_B itself must not be empty (bad input): some cell of the room admits some yaw.
         let yaws: Vec<f64> = (0..8)
             .map(|k| k as f64 * std::f64::consts::FRAC_PI_4)
@@ -240,7 +243,7 @@ pub(crate) fn cells<'a>(setups: &'a [Setup], best: &'a [Vec<CellBest>]) -> Vec<H
         .map(|(s, b)| HumanoidCells {
             grid: &s.grid,
             best: b,
-            footprint: s.model.robot.config.footprint,
+            region: &s.region,
         })
         .collect()
 }

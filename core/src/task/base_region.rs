@@ -26,9 +26,11 @@
 //! ```
 
 use super::procedure::Procedure;
+use super::stance::{bodies_clear, Contact, StanceBody, StanceScene};
 use super::TaskError;
-use crate::robot::{Footprint, RobotConfig};
+use crate::robot::{Footprint, Robot, RobotConfig};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2};
+use std::sync::Arc;
 
 /// An axis-aligned rectangle of the floor (world x, y).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -170,8 +172,28 @@ pub struct BaseCell {
     pub yaws: Vec<usize>,
 }
 
+/// How S_B keeps a robot's body off the table and patient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StanceRule {
+    /// The robot's collision shapes (arms excluded) and a foot block keep `table_clearance` in 3D
+    /// from the table top, the pedestal and the patient ([`super::stance`]).
+    #[default]
+    Body,
+    /// The floor footprint keeps `table_clearance` from the floor projection of the top and the
+    /// patient (the rule before the 3D test; kept for comparison).
+    Footprint,
+}
+
+/// The 3D stance test of one robot in one procedure.
+#[derive(Debug)]
+pub struct Stance {
+    pub body: StanceBody,
+    pub scene: StanceScene,
+}
+
 /// S_B for one robot at one table height.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct BaseRegion {
     /// Floor outline of table + patient (W).
     pub obstacle: Rect2,
@@ -183,6 +205,10 @@ pub struct BaseRegion {
     /// When set, a base's heading must be within `max_off` (rad) of the direction from the base to
     /// `point` (W): see [`BaseRegion::with_facing`].
     pub facing: Option<Facing>,
+    /// The table height the outline and [`BaseRegion::admits`] refer to.
+    pub table_height: f64,
+    /// The 3D stance test ([`StanceRule::Body`]); None: the footprint rule.
+    pub stance: Option<Arc<Stance>>,
 }
 
 /// The heading constraint of S_B: face `point` within `max_off` (rad).
@@ -226,7 +252,7 @@ impl BaseRegion {
             .map(|p| p.rcm.xy())
             .sum::<Vector2<f64>>()
             / placed.ports.len().max(1) as f64;
-        let region = BaseRegion::new(
+        let mut region = BaseRegion::new(
             Rect2 { min: lo, max: hi },
             Rect2 {
                 min: Vector2::new(room.x[0], room.y[0]),
@@ -236,6 +262,7 @@ impl BaseRegion {
             footprint,
             height_range,
         )?;
+        region.table_height = table_height;
         Ok(region.with_facing(centroid, room.heading_tolerance_deg.to_radians()))
     }
 
@@ -300,6 +327,8 @@ impl BaseRegion {
             footprint,
             height_range,
             facing: None,
+            table_height: f64::NAN,
+            stance: None,
         })
     }
 
@@ -322,31 +351,105 @@ impl BaseRegion {
         off.abs() <= f.max_off + 1e-9
     }
 
-    /// Point test (necessary for every yaw): the base origin is inside the room and at least
-    /// `table_clearance` from the obstacle outline.
+    /// The same region with the 3D stance test of `robot` ([`StanceRule::Body`]).
+    pub fn with_body(mut self, robot: &Robot, procedure: &Procedure) -> BaseRegion {
+        self.stance = Some(Arc::new(Stance {
+            body: StanceBody::new(robot),
+            scene: StanceScene::new(procedure),
+        }));
+        self
+    }
+
+    /// The rule this region applies.
+    pub fn rule(&self) -> StanceRule {
+        if self.stance.is_some() {
+            StanceRule::Body
+        } else {
+            StanceRule::Footprint
+        }
+    }
+
+    /// Point test (necessary for every yaw): the base origin is inside the room and, under the
+    /// footprint rule, at least `table_clearance` from the obstacle outline.
     pub fn contains_xy(&self, x: f64, y: f64) -> bool {
         let p = Vector2::new(x, y);
-        self.room.contains(&p) && self.obstacle.distance(&p) >= self.table_clearance
+        self.room.contains(&p)
+            && (self.stance.is_some() || self.obstacle.distance(&p) >= self.table_clearance)
     }
 
-    /// Planar test of (x, y, ψ): the turned footprint is inside the room and clear of the obstacle.
+    /// Planar test of (x, y, ψ): the turned footprint is inside the room, the heading faces the
+    /// ports, and the body clears the table and patient (the 3D test at [`Self::table_height`]
+    /// with the base at its highest; the footprint rule: the footprint clears the outline).
     pub fn admits_planar(&self, x: f64, y: f64, yaw: f64) -> bool {
-        let rect = BasePose { x, y, z: 0.0, yaw }.footprint_rect(&self.footprint);
-        let inside = rect.corners().iter().all(|c| self.room.contains(c));
-        let obstacle = self.obstacle.as_oriented();
-        inside
-            && self.faces(x, y, yaw)
-            && !rect.overlaps(&obstacle)
-            && rect_gap(&rect, &obstacle) >= self.table_clearance
+        let z = self.height_range[1];
+        self.admits_at(&BasePose { x, y, z, yaw }, self.table_height)
     }
 
-    /// Full test of b = (x, y, z, ψ): planar test and z within the base height range.
+    /// Full test of b = (x, y, z, ψ) at [`Self::table_height`].
     pub fn admits(&self, b: &BasePose) -> bool {
+        self.admits_at(b, self.table_height)
+    }
+
+    /// Full test of b = (x, y, z, ψ) with the table top at `table_height`: z within the base
+    /// height range, the footprint inside the room, the heading, and the stance rule.
+    pub fn admits_at(&self, b: &BasePose, table_height: f64) -> bool {
         let [z0, z1] = self.height_range;
-        [b.x, b.y, b.z, b.yaw].iter().all(|v| v.is_finite())
+        if !([b.x, b.y, b.z, b.yaw].iter().all(|v| v.is_finite())
             && b.z >= z0 - HEIGHT_SLACK
             && b.z <= z1 + HEIGHT_SLACK
-            && self.admits_planar(b.x, b.y, b.yaw)
+            && self.faces(b.x, b.y, b.yaw))
+        {
+            return false;
+        }
+        let rect = b.footprint_rect(&self.footprint);
+        if !rect.corners().iter().all(|c| self.room.contains(c)) {
+            return false;
+        }
+        match &self.stance {
+            Some(s) => s.scene.clear(
+                &s.body,
+                &b.world_from_base(),
+                table_height,
+                self.table_clearance,
+            ),
+            None => {
+                let obstacle = self.obstacle.as_oriented();
+                !rect.overlaps(&obstacle) && rect_gap(&rect, &obstacle) >= self.table_clearance
+            }
+        }
+    }
+
+    /// What the body meets at b with the top at `table_height` (None when clear, or under the
+    /// footprint rule).
+    pub fn contact(&self, b: &BasePose, table_height: f64) -> Option<Contact> {
+        let s = self.stance.as_ref()?;
+        s.scene.contact(
+            &s.body,
+            &b.world_from_base(),
+            table_height,
+            self.table_clearance,
+        )
+    }
+
+    /// Whether this robot at `b` and another at `other_b` keep `margin` apart: their bodies when
+    /// both regions have the 3D test, else their footprints.
+    pub fn clear_of(
+        &self,
+        b: &BasePose,
+        other: &BaseRegion,
+        other_b: &BasePose,
+        margin: f64,
+    ) -> bool {
+        match (&self.stance, &other.stance) {
+            (Some(s), Some(o)) => bodies_clear(
+                &s.body,
+                &b.world_from_base(),
+                &o.body,
+                &other_b.world_from_base(),
+                margin,
+            ),
+            _ => bases_clear((&self.footprint, b), (&other.footprint, other_b), margin),
+        }
     }
 
     /// Cell centres `room.min + (i + ½)·step` that pass [`BaseRegion::contains_xy`] and admit at least

@@ -41,6 +41,7 @@ pub mod base_region;
 pub mod cone;
 pub mod procedure;
 pub mod rcm;
+pub mod stance;
 pub mod table;
 pub mod targets;
 pub mod tool;

@@ -379,6 +379,9 @@ pub struct TableFile {
     pub height_range: [f64; 2],
     pub default_height: f64,
     pub tilt_deg: f64,
+    /// The pedestal, a box in `T` below the top (default [`Table::default_base`]).
+    #[serde(default)]
+    pub base: Option<BoxFile>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -491,11 +494,16 @@ impl TableFile {
                 format!("must be within [-60, 60], got {tilt_deg}"),
             ));
         }
+        let base = match &self.base {
+            None => Table::default_base(&top, default_height),
+            Some(b) => check_base(b, &top)?,
+        };
         let table = Table {
             top,
             height_range,
             default_height,
             tilt: tilt_deg.to_radians(),
+            base,
         };
         let lowest = table
             .top_solid()
@@ -511,6 +519,32 @@ impl TableFile {
         }
         Ok(table)
     }
+}
+
+/// The pedestal box: finite, positive, and wholly below the top's underside.
+fn check_base(b: &BoxFile, top: &TableTop) -> Result<Solid, TaskError> {
+    let size = finite3("base.size", b.size)?;
+    if size.min() <= 0.0 {
+        return Err(TaskError::param(
+            "base.size",
+            format!("must be positive, got {:?}", b.size),
+        ));
+    }
+    let centre = finite3("base.centre", b.centre)?;
+    let top_of_base = centre.z + size.z / 2.0;
+    if top_of_base > -top.thickness + 1e-9 {
+        return Err(TaskError::param(
+            "base",
+            format!(
+                "reaches z = {top_of_base} m in T, inside the top (its underside is at z = {} m)",
+                -top.thickness
+            ),
+        ));
+    }
+    Ok(Solid::Box {
+        centre,
+        half_extents: size / 2.0,
+    })
 }
 
 impl SolidFile {

@@ -38,7 +38,13 @@ pub struct Table {
     pub default_height: f64,
     /// rad; > 0 Trendelenburg (head down), < 0 reverse Trendelenburg.
     pub tilt: f64,
+    /// The pedestal and its floor plate: a box of `T` below the top (moves with the top).
+    pub base: Solid,
 }
+
+/// Size of the default pedestal (m, along `T` x and y): a column on its floor plate, centred under
+/// the top, narrower than the top so that feet fit under the overhang.
+pub const DEFAULT_BASE_SIZE: [f64; 2] = [0.60, 0.30];
 
 /// Heights may exceed the range by this much (rounding of searched values).
 const HEIGHT_SLACK: f64 = 1e-9;
@@ -64,6 +70,16 @@ impl Table {
         Solid::Box {
             centre: Vector3::new(0.0, 0.0, -self.top.thickness / 2.0),
             half_extents: Vector3::new(self.top.length, self.top.width, self.top.thickness) / 2.0,
+        }
+    }
+
+    /// The default pedestal of a top: [`DEFAULT_BASE_SIZE`], from the top's underside down to the
+    /// floor at the default height.
+    pub fn default_base(top: &TableTop, default_height: f64) -> Solid {
+        let depth = (default_height - top.thickness).max(0.0);
+        Solid::Box {
+            centre: Vector3::new(0.0, 0.0, -top.thickness - depth / 2.0),
+            half_extents: Vector3::new(DEFAULT_BASE_SIZE[0], DEFAULT_BASE_SIZE[1], depth) / 2.0,
         }
     }
 
@@ -172,15 +188,17 @@ mod tests {
 
     #[test]
     fn tilt_sign_convention() {
+        let top = TableTop {
+            length: 2.0,
+            width: 0.5,
+            thickness: 0.1,
+        };
         let t = Table {
-            top: TableTop {
-                length: 2.0,
-                width: 0.5,
-                thickness: 0.1,
-            },
+            top,
             height_range: [0.6, 1.0],
             default_height: 0.8,
             tilt: -0.2,
+            base: Table::default_base(&top, 0.8),
         };
         let head = t.world_from_table(0.7).unwrap() * Point3::new(1.0, 0.0, 0.0);
         assert!(
