@@ -215,15 +215,28 @@ pub fn evaluate_placement<E>(
     let mut ports: Vec<&PortTargets> = targets.ports.iter().collect();
     ports.sort_by_key(|p| p.port);
     for port in ports {
-        let h = &placement.humanoids[port.humanoid];
-        out.push(ev.evaluate_port(
-            models[port.humanoid].arm(port.arm),
+        // The arm the placement gives the port (the planner may choose it), else the procedure's.
+        let (hi, side) = placement
+            .humanoids
+            .iter()
+            .find_map(|h| {
+                h.ports
+                    .iter()
+                    .find(|(id, _)| *id == port.port)
+                    .map(|&(_, side)| (h.humanoid, side))
+            })
+            .unwrap_or((port.humanoid, port.arm));
+        let h = &placement.humanoids[hi];
+        let mut reach = ev.evaluate_port(
+            models[hi].arm(side),
             &h.base.world_from_base(),
-            &h.mounts[port.arm.index()],
+            &h.mounts[side.index()],
             port,
             targets,
             placement.table_height,
-        ));
+        );
+        (reach.humanoid, reach.arm) = (hi, side);
+        out.push(reach);
         each(&out)?;
     }
     Ok(out)

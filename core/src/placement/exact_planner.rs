@@ -222,7 +222,7 @@ fn dedup_planar(v: &mut Vec<(f64, f64, f64)>, n: usize) {
     *v = out;
 }
 
-fn candidate_base(c: &Candidate, table_height: f64) -> BasePose {
+pub(crate) fn candidate_base(c: &Candidate, table_height: f64) -> BasePose {
     BasePose {
         x: c.x,
         y: c.y,
@@ -231,7 +231,13 @@ fn candidate_base(c: &Candidate, table_height: f64) -> BasePose {
     }
 }
 
-fn combo_clear(setups: &[Setup], combo: &[Candidate], h0: f64, h: f64, eo: &ExactOptions) -> bool {
+pub(crate) fn combo_clear(
+    setups: &[Setup],
+    combo: &[Candidate],
+    h0: f64,
+    h: f64,
+    eo: &ExactOptions,
+) -> bool {
     let caps: Vec<_> = setups
         .iter()
         .zip(combo)

@@ -22,6 +22,7 @@
 //! keeps the robots' arms apart.
 
 use super::base_grid::BaseGridOptions;
+use super::every_port::EveryPortOptions;
 use super::exact::ExactOptions;
 use super::mount::{Mount, MountOptions};
 use super::setup::{clear_at, setups, trace};
@@ -47,14 +48,16 @@ pub enum Method {
     Base,
     BaseMount,
     Exact,
+    EveryPort,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [
+    pub const ALL: [Method; 5] = [
         Method::Heuristic,
         Method::Base,
         Method::BaseMount,
         Method::Exact,
+        Method::EveryPort,
     ];
 
     pub fn name(self) -> &'static str {
@@ -63,6 +66,7 @@ impl Method {
             Method::Base => "base",
             Method::BaseMount => "base-mount",
             Method::Exact => "exact",
+            Method::EveryPort => "every-port",
         }
     }
 
@@ -73,6 +77,7 @@ impl Method {
             Method::Base => "Optimize Base",
             Method::BaseMount => "Optimize Base+Mount",
             Method::Exact => "Exact objective (ours)",
+            Method::EveryPort => "Every port (ours)",
         }
     }
 }
@@ -85,9 +90,10 @@ impl std::str::FromStr for Method {
             "base" => Ok(Method::Base),
             "base-mount" | "base+mount" => Ok(Method::BaseMount),
             "exact" => Ok(Method::Exact),
+            "every-port" => Ok(Method::EveryPort),
             o => Err(PlacementError::options(
                 "method",
-                format!("unknown method '{o}' (heuristic, base, base-mount, exact)"),
+                format!("unknown method '{o}' (heuristic, base, base-mount, exact, every-port)"),
             )),
         }
     }
@@ -107,6 +113,7 @@ pub struct PlanOptions {
     pub grid: BaseGridOptions,
     pub mounts: MountOptions,
     pub exact: ExactOptions,
+    pub every_port: EveryPortOptions,
     /// Optimization targets per port (the evaluation set is separate).
     pub optimization_samples: usize,
     /// Best bins per humanoid and table height considered when pairing humanoids.
@@ -128,10 +135,11 @@ pub struct PlanOptions {
 impl Default for PlanOptions {
     fn default() -> Self {
         PlanOptions {
-            method: Method::BaseMount,
+            method: Method::EveryPort,
             grid: BaseGridOptions::default(),
             mounts: MountOptions::default(),
             exact: ExactOptions::default(),
+            every_port: EveryPortOptions::default(),
             optimization_samples: 300,
             pair_top_k: 256,
             weighting: Weighting::default(),
@@ -191,7 +199,21 @@ pub fn check_robots(procedure: &Procedure, robots: usize) -> Result<(), Placemen
             arms: 2 * robots,
         });
     }
-    let needed = procedure.humanoid_count();
+    // Open humanoids (`humanoid: any`) are assigned by the planner: any robot count with enough
+    // arms that covers the fixed humanoids will do.
+    let fixed = procedure
+        .ports
+        .iter()
+        .filter(|p| !p.humanoid_open)
+        .map(|p| p.humanoid + 1)
+        .max()
+        .unwrap_or(0);
+    let open = procedure.ports.iter().any(|p| p.humanoid_open);
+    let needed = if open {
+        fixed.max(robots.min(procedure.ports.len()))
+    } else {
+        procedure.humanoid_count()
+    };
     if needed != robots {
         return Err(PlacementError::RobotCount {
             procedure: procedure.name.clone(),
@@ -299,6 +321,7 @@ pub fn plan(problem: &Problem, opts: &PlanOptions) -> Result<Placement, Placemen
         Method::Heuristic => super::heuristic::plan_heuristic(problem, &setups, t),
         Method::Base | Method::BaseMount => super::voting::plan_votes(problem, &setups, opts, t),
         Method::Exact => super::exact_planner::plan_exact(problem, &setups, opts, t),
+        Method::EveryPort => super::every_port::plan_every_port(problem, opts, t),
     };
     let mut out = out?;
     trace("method", &t);

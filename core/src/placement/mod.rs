@@ -27,6 +27,7 @@
 pub mod base_grid;
 pub mod decode;
 pub mod evaluate;
+pub mod every_port;
 pub mod exact;
 mod exact_planner;
 pub mod heuristic;

@@ -88,7 +88,9 @@ pub(crate) fn setups<'a>(
         let t = cfg.tool_mount.translation;
         let mounts = match opts.method {
             Method::Heuristic | Method::Base => MountSet::default_only(t),
-            Method::BaseMount | Method::Exact => MountSet::new(&opts.mounts, t)?,
+            Method::BaseMount | Method::Exact | Method::EveryPort => {
+                MountSet::new(&opts.mounts, t)?
+            }
         };
         out.push(Setup {
             model,

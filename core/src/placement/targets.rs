@@ -84,6 +84,19 @@ impl TaskTargets {
         Translation3::new(0.0, 0.0, h - self.h0) * pose
     }
 
+    /// The same targets with each port on the humanoid and arm of `assignment` (port id, humanoid,
+    /// arm); ports it does not name keep theirs.
+    pub fn reassigned(&self, assignment: &[(usize, usize, Side)]) -> TaskTargets {
+        let mut out = self.clone();
+        for p in &mut out.ports {
+            if let Some(&(_, h, side)) = assignment.iter().find(|a| a.0 == p.port) {
+                p.humanoid = h;
+                p.arm = side;
+            }
+        }
+        out
+    }
+
     /// The first `n` targets of every port (a prefix keeps the sample uniform).
     pub fn truncated(&self, n: usize) -> TaskTargets {
         TaskTargets {

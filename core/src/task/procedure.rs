@@ -60,7 +60,42 @@ pub struct Port {
     /// Index of the humanoid holding it (from 0).
     pub humanoid: usize,
     pub arm: Side,
+    /// The YAML left the humanoid (`humanoid: any`) or the arm (`arm: any`) to the planner;
+    /// `humanoid` and `arm` then hold a provisional free slot.
+    pub humanoid_open: bool,
+    pub arm_open: bool,
 }
+
+/// A port's `humanoid` or `arm` in YAML: a value, or `any` (the planner chooses).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot<T> {
+    Fixed(T),
+    Any,
+}
+
+impl<'de, T: Deserialize<'de>> Deserialize<'de> for Slot<T> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw<T> {
+            Fixed(T),
+            Word(String),
+        }
+        match Raw::<T>::deserialize(d)? {
+            Raw::Fixed(v) => Ok(Slot::Fixed(v)),
+            Raw::Word(w) if w == "any" => Ok(Slot::Any),
+            Raw::Word(w) => Err(serde::de::Error::custom(format!(
+                "expected a value or 'any', got '{w}'"
+            ))),
+        }
+    }
+}
+
+/// A complete assignment: (port id, humanoid, arm) for every port.
+pub type Assignment = Vec<(usize, usize, Side)>;
+
+/// Assignments enumerated at most (open ports beyond this are refused).
+pub const MAX_ASSIGNMENTS: usize = 5040;
 
 /// Floor area around the table where bases may go, and the clearances (also the YAML `room:` section).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -162,6 +197,109 @@ impl Procedure {
         self.ports.iter().map(|p| p.humanoid + 1).max().unwrap_or(0)
     }
 
+    /// Whether some port leaves its humanoid or arm to the planner.
+    pub fn has_open_ports(&self) -> bool {
+        self.ports.iter().any(|p| p.humanoid_open || p.arm_open)
+    }
+
+    /// Every assignment of the ports to the arms of `robots` humanoids that keeps the fixed parts,
+    /// gives each arm at most one port and each humanoid at least one. With `identical` robots
+    /// and no fixed humanoid, relabellings of the humanoids are listed once. Just the current
+    /// assignment when no port is open.
+    pub fn assignments(
+        &self,
+        robots: usize,
+        identical: bool,
+    ) -> Result<Vec<Assignment>, TaskError> {
+        let current: Assignment = self
+            .ports
+            .iter()
+            .map(|p| (p.id, p.humanoid, p.arm))
+            .collect();
+        if !self.has_open_ports() {
+            return Ok(vec![current]);
+        }
+        let relabel = identical && self.ports.iter().all(|p| p.humanoid_open);
+        let mut out = Vec::new();
+        let mut cur = Vec::new();
+        self.assign_from(0, robots, relabel, &mut cur, &mut out)?;
+        if out.is_empty() {
+            return Err(TaskError::param(
+                "humanoid",
+                format!(
+                    "procedure '{}': no assignment of its {} ports ('any') to the {} arms of {robots} robot(s) gives every arm at most one port and every robot one",
+                    self.name,
+                    self.ports.len(),
+                    2 * robots
+                ),
+            ));
+        }
+        Ok(out)
+    }
+
+    fn assign_from(
+        &self,
+        i: usize,
+        robots: usize,
+        relabel: bool,
+        cur: &mut Assignment,
+        out: &mut Vec<Assignment>,
+    ) -> Result<(), TaskError> {
+        if i == self.ports.len() {
+            let every = (0..robots).all(|h| cur.iter().any(|a| a.1 == h));
+            if every {
+                if out.len() >= MAX_ASSIGNMENTS {
+                    return Err(TaskError::param(
+                        "humanoid",
+                        format!("more than {MAX_ASSIGNMENTS} port assignments; fix some ports' humanoid or arm"),
+                    ));
+                }
+                out.push(cur.clone());
+            }
+            return Ok(());
+        }
+        let p = &self.ports[i];
+        // With relabelling, a new humanoid label is only the next unused one.
+        let next = cur.iter().map(|a| a.1 + 1).max().unwrap_or(0);
+        let humanoids: Vec<usize> = match (p.humanoid_open, relabel) {
+            (false, _) => vec![p.humanoid],
+            (true, false) => (0..robots).collect(),
+            (true, true) => (0..robots.min(next + 1)).collect(),
+        };
+        let sides: Vec<Side> = if p.arm_open {
+            Side::BOTH.to_vec()
+        } else {
+            vec![p.arm]
+        };
+        for &h in &humanoids {
+            for &side in &sides {
+                if cur.iter().any(|a| a.1 == h && a.2 == side) {
+                    continue;
+                }
+                cur.push((p.id, h, side));
+                self.assign_from(i + 1, robots, relabel, cur, out)?;
+                cur.pop();
+            }
+        }
+        Ok(())
+    }
+
+    /// The procedure with its ports on the arms of `assignment` (checked like a loaded file).
+    pub fn with_assignment(&self, assignment: &Assignment) -> Result<Procedure, TaskError> {
+        let mut out = self.clone();
+        for &(id, h, side) in assignment {
+            let port = out
+                .ports
+                .iter_mut()
+                .find(|p| p.id == id)
+                .ok_or_else(|| TaskError::param("id", format!("no port {id}")))?;
+            port.humanoid = h;
+            port.arm = side;
+        }
+        check_ids_and_assignment(&out.ports)?;
+        Ok(out)
+    }
+
     /// Port ids per humanoid (index = humanoid).
     pub fn humanoid_ports(&self) -> Vec<Vec<usize>> {
         let mut out = vec![Vec::new(); self.humanoid_count()];
@@ -208,6 +346,7 @@ impl Procedure {
             let port = pf.check(tool, &table, &patient).map_err(in_file(prefix))?;
             ports.push(port);
         }
+        fill_open_slots(&mut ports).map_err(in_file("ports".into()))?;
         check_ids_and_assignment(&ports).map_err(in_file("ports".into()))?;
         ports.sort_by_key(|p| p.id);
         Ok(Procedure {
@@ -258,6 +397,54 @@ impl Procedure {
     pub fn load_named(name_or_path: &str) -> Result<Procedure, TaskError> {
         Procedure::load(&resolve_procedure(name_or_path)?)
     }
+}
+
+/// Give every open port a provisional free slot (in id order: the lowest humanoid, left before
+/// right), consistent with its fixed part.
+fn fill_open_slots(ports: &mut [Port]) -> Result<(), TaskError> {
+    let mut order: Vec<usize> = (0..ports.len()).collect();
+    order.sort_by_key(|&i| ports[i].id);
+    let mut used: Vec<(usize, Side)> = ports
+        .iter()
+        .filter(|p| !p.humanoid_open && !p.arm_open)
+        .map(|p| (p.humanoid, p.arm))
+        .collect();
+    for pass in [true, false] {
+        // Ports with a fixed humanoid first, so that `any` humanoids take what is left.
+        for &i in &order {
+            let p = &ports[i];
+            if !(p.humanoid_open || p.arm_open) || p.humanoid_open == pass {
+                continue;
+            }
+            let humanoids: Vec<usize> = if p.humanoid_open {
+                (0..MAX_HUMANOIDS).collect()
+            } else {
+                vec![p.humanoid]
+            };
+            let sides: Vec<Side> = if p.arm_open {
+                Side::BOTH.to_vec()
+            } else {
+                vec![p.arm]
+            };
+            let slot = humanoids
+                .iter()
+                .flat_map(|&h| sides.iter().map(move |&s| (h, s)))
+                .find(|slot| !used.contains(slot));
+            let Some((h, side)) = slot else {
+                return Err(TaskError::param(
+                    "arm",
+                    format!(
+                        "port {}: every arm of humanoid {} is taken ('any')",
+                        p.id, p.humanoid
+                    ),
+                ));
+            };
+            used.push((h, side));
+            ports[i].humanoid = h;
+            ports[i].arm = side;
+        }
+    }
+    Ok(())
 }
 
 /// Humanoid indices must be below this.
@@ -426,8 +613,8 @@ pub struct PortFile {
     pub tool: String,
     pub rcm: [f64; 3],
     pub cone: ConeFile,
-    pub humanoid: usize,
-    pub arm: Side,
+    pub humanoid: Slot<usize>,
+    pub arm: Slot<Side>,
 }
 
 /// Cone parameters: exactly one of `axis` (a direction) or `aim` (a point the axis passes through).
@@ -627,11 +814,13 @@ impl PortFile {
         if self.id == 0 {
             return Err(TaskError::param("id", "port ids start at 1"));
         }
-        if self.humanoid >= MAX_HUMANOIDS {
-            return Err(TaskError::param(
-                "humanoid",
-                format!("must be below {MAX_HUMANOIDS}, got {}", self.humanoid),
-            ));
+        if let Slot::Fixed(h) = self.humanoid {
+            if h >= MAX_HUMANOIDS {
+                return Err(TaskError::param(
+                    "humanoid",
+                    format!("must be below {MAX_HUMANOIDS} or 'any', got {h}"),
+                ));
+            }
         }
         let rcm = finite3("rcm", self.rcm)?;
         if table.top_contains(&rcm) {
@@ -690,8 +879,16 @@ impl PortFile {
             tool: self.tool,
             rcm,
             cone,
-            humanoid: self.humanoid,
-            arm: self.arm,
+            humanoid: match self.humanoid {
+                Slot::Fixed(h) => h,
+                Slot::Any => usize::MAX,
+            },
+            arm: match self.arm {
+                Slot::Fixed(a) => a,
+                Slot::Any => Side::Left,
+            },
+            humanoid_open: self.humanoid == Slot::Any,
+            arm_open: self.arm == Slot::Any,
         })
     }
 }
