@@ -30,6 +30,7 @@ use super::setup::{coverage, infeasible, objective_on, port_list, setups, Setup}
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
 use crate::robot::Side;
+use crate::task::procedure::Assignment;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -309,12 +310,24 @@ fn ranked_heights(search: &Search, n: usize) -> Vec<usize> {
         .collect()
 }
 
-/// The every-port method on the procedure's (or the chosen) assignment.
+/// Assignments the every-port method plans in full after screening them all.
+const FULL_ASSIGNMENTS: usize = 3;
+
+/// The every-port method on the procedure's assignment.
 pub(crate) fn plan_assigned(
     problem: &Problem,
     opts: &PlanOptions,
     t: Instant,
 ) -> Result<Placement, PlacementError> {
+    plan_assigned_scored(problem, opts, t).map(|(p, _)| p)
+}
+
+/// [`plan_assigned`] with the (worst, mean) optimization-sample reach of its result.
+fn plan_assigned_scored(
+    problem: &Problem,
+    opts: &PlanOptions,
+    t: Instant,
+) -> Result<(Placement, (f64, f64)), PlacementError> {
     let p = problem.procedure;
     let setups = setups(problem, opts)?;
     let eo = &opts.every_port;
@@ -379,14 +392,14 @@ pub(crate) fn plan_assigned(
         }
     }
     let Some((table_height, mut combo)) = best else {
-        return Ok(infeasible(
-            Method::EveryPort,
-            p,
-            "no table height has a base for every humanoid that keeps the spacing and the arms apart".into(),
-            t,
+        let reason = "no table height has a base for every humanoid that keeps the spacing and the arms apart";
+        return Ok((
+            infeasible(Method::EveryPort, p, reason.into(), t),
+            (0.0, 0.0),
         ));
     };
     search.polish(&mut combo, table_height);
+    let score = combo_key(&combo);
     let h0 = problem.targets.h0;
     let humanoids = setups
         .iter()
@@ -408,7 +421,7 @@ pub(crate) fn plan_assigned(
             }
         })
         .collect();
-    Ok(Placement {
+    let placement = Placement {
         method: Method::EveryPort,
         procedure: p.name.clone(),
         status: Status::Feasible,
@@ -416,7 +429,8 @@ pub(crate) fn plan_assigned(
         humanoids,
         robots_clear: Some(true),
         seconds: t.elapsed().as_secs_f64(),
-    })
+    };
+    Ok((placement, score))
 }
 
 /// The every-port method: over the assignments the procedure leaves open, the best by
@@ -444,28 +458,37 @@ pub(crate) fn plan_every_port(
         },
         ..opts.clone()
     };
-    let mut best: Option<((f64, f64), usize)> = None;
-    for (k, a) in assignments.iter().enumerate() {
+    // Screen every assignment cheaply, then plan the best few in full.
+    let plan_one = |a: &Assignment,
+                    o: &PlanOptions|
+     -> Result<Option<(Placement, (f64, f64))>, PlacementError> {
         let procedure = p.with_assignment(a)?;
         let targets = problem.targets.reassigned(a);
         let sub = Problem::new(&procedure, problem.robots.clone(), &targets)?;
-        let placement = plan_assigned(&sub, &cheap, t)?;
-        if !placement.feasible() {
-            continue;
-        }
-        let k_score = (
-            placement
-                .humanoids
-                .iter()
-                .filter_map(|h| h.score)
-                .fold(f64::INFINITY, f64::min),
-            0.0,
-        );
-        if best.is_none_or(|b| better(k_score, b.0)) {
-            best = Some((k_score, k));
+        let (placement, k) = plan_assigned_scored(&sub, o, t)?;
+        Ok(placement.feasible().then_some((placement, k)))
+    };
+    let mut screened: Vec<((f64, f64), usize)> = Vec::new();
+    for (k, a) in assignments.iter().enumerate() {
+        if let Some((_, key)) = plan_one(a, &cheap)? {
+            screened.push((key, k));
         }
     }
-    let Some((_, k)) = best else {
+    screened.sort_by(|a, b| {
+        b.0 .0
+            .total_cmp(&a.0 .0)
+            .then(b.0 .1.total_cmp(&a.0 .1))
+            .then(a.1.cmp(&b.1))
+    });
+    let mut best: Option<(Placement, (f64, f64))> = None;
+    for &(_, k) in screened.iter().take(FULL_ASSIGNMENTS) {
+        if let Some((placement, key)) = plan_one(&assignments[k], opts)? {
+            if best.as_ref().is_none_or(|b| better(key, b.1)) {
+                best = Some((placement, key));
+            }
+        }
+    }
+    let Some((mut out, _)) = best else {
         return Ok(infeasible(
             Method::EveryPort,
             p,
@@ -476,10 +499,6 @@ pub(crate) fn plan_every_port(
             t,
         ));
     };
-    let procedure = p.with_assignment(&assignments[k])?;
-    let targets = problem.targets.reassigned(&assignments[k]);
-    let sub = Problem::new(&procedure, problem.robots.clone(), &targets)?;
-    let mut out = plan_assigned(&sub, opts, t)?;
     for h in &mut out.humanoids {
         h.note = Some(format!(
             "port assignment chosen by the planner among {} (ports on this humanoid's arms: {})",
