@@ -310,6 +310,9 @@ fn ranked_heights(search: &Search, n: usize) -> Vec<usize> {
         .collect()
 }
 
+/// A plan and its (worst, mean) optimization-sample reach.
+type Scoring = (Placement, (f64, f64));
+
 /// Assignments the every-port method plans in full after screening them all.
 const FULL_ASSIGNMENTS: usize = 3;
 
@@ -327,7 +330,7 @@ fn plan_assigned_scored(
     problem: &Problem,
     opts: &PlanOptions,
     t: Instant,
-) -> Result<(Placement, (f64, f64)), PlacementError> {
+) -> Result<Scoring, PlacementError> {
     let p = problem.procedure;
     let setups = setups(problem, opts)?;
     let eo = &opts.every_port;
@@ -459,9 +462,7 @@ pub(crate) fn plan_every_port(
         ..opts.clone()
     };
     // Screen every assignment cheaply, then plan the best few in full.
-    let plan_one = |a: &Assignment,
-                    o: &PlanOptions|
-     -> Result<Option<(Placement, (f64, f64))>, PlacementError> {
+    let plan_one = |a: &Assignment, o: &PlanOptions| -> Result<Option<Scoring>, PlacementError> {
         let procedure = p.with_assignment(a)?;
         let targets = problem.targets.reassigned(a);
         let sub = Problem::new(&procedure, problem.robots.clone(), &targets)?;
@@ -480,7 +481,7 @@ pub(crate) fn plan_every_port(
             .then(b.0 .1.total_cmp(&a.0 .1))
             .then(a.1.cmp(&b.1))
     });
-    let mut best: Option<(Placement, (f64, f64))> = None;
+    let mut best: Option<Scoring> = None;
     for &(_, k) in screened.iter().take(FULL_ASSIGNMENTS) {
         if let Some((placement, key)) = plan_one(&assignments[k], opts)? {
             if best.as_ref().is_none_or(|b| better(key, b.1)) {
