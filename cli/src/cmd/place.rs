@@ -29,7 +29,7 @@ pub struct PlaceArgs {
     /// One robot per humanoid of the procedure, comma-separated (names under robots/ or paths).
     #[arg(long)]
     pub robots: String,
-    /// heuristic | base | base-mount | exact.
+    /// every-port (default) | exact | base-mount | base | heuristic.
     #[arg(long)]
     pub method: Option<String>,
     /// Tool-tip targets per port for the IK-verified reach (reference: 10⁴).

@@ -37,7 +37,7 @@ pub struct ReproduceArgs {
         default_value = "cholecystectomy,inguinal_hernia,sleeve_gastrectomy"
     )]
     pub procedures: String,
-    #[arg(long, default_value = "heuristic,base,base-mount,exact")]
+    #[arg(long, default_value = "heuristic,base,base-mount,exact,every-port")]
     pub methods: String,
     /// Placement options (YAML or JSON) applied to every method.
     #[arg(long)]
@@ -64,8 +64,9 @@ are expected to differ in level while the comparisons between methods, robots an
 - **Robots.** Our G1, H1 and H1-2 are authored URDFs with fitted collision primitives (`robots/`), end
   effectors at the palm / flange / forearm end and a zero mount translation; the reference's exact frames,
   mount offsets and collision models are not published. Self-collision is checked against the body with
-  the other arm at its nominal pose. A robot's floor footprint is its body without the arms (which reach
-  over the table), kept 5 cm from the table and patient outline, and its heading stays within 90° of the
+  the other arm at its nominal pose. A robot may stand where its body without the arms (its collision
+  shapes at the standing posture, and a foot block) keeps 5 cm in 3D from the table top, the table's
+  pedestal and the patient, so feet go under the top's overhang; its heading stays within 90° of the
   direction to the ports (no robot turns its back to the patient; `room.heading_tolerance_deg`).
 - **Tools.** 0.45 m shafts, insertion 0.08–0.40 m, a pitch–yaw–roll wrist with ±80° joints (`config/tools/`);
   the free roll of the wristed tool about the shaft is sampled at 12 angles (× 2 wrist branches), and so is
@@ -78,8 +79,9 @@ are expected to differ in level while the comparisons between methods, robots an
 - **Evaluation.** 10⁴ fresh tool-tip targets per port (independent of the optimization sample), IK with
   1 mm / 1° tolerance seeded from the map, a target counting as reached when any RCM-compliant tool-base
   candidate has a self-collision-free solution. Arm–arm and arm–patient collisions are not counted
-  against reach (as in the reference), but the exact method keeps the two robots' arms apart at
-  representative poses when choosing the placement.
+  against reach (as in the reference), but the exact and every-port methods keep the two robots' arms
+  apart at representative poses when choosing the placement. The every-port method (ours) maximizes
+  the worst port's IK-verified reach on the optimization sample, then the mean.
 ";
 
 pub fn run(a: ReproduceArgs) -> Result<()> {
@@ -203,7 +205,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         for (p, (opt, _)) in procs.iter().zip(&targets) {
             let team: Vec<&RobotModel> = (0..p.humanoid_count()).map(|_| model).collect();
             let problem = Problem::new(p, team, opt)?;
-            for m in [Method::BaseMount, Method::Exact] {
+            for m in [Method::BaseMount, Method::Exact, Method::EveryPort] {
                 let Some(cell) = report.cell(r, &p.name, m) else {
                     continue;
                 };

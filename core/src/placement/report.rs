@@ -426,7 +426,7 @@ impl Report {
         self.header(&mut out, "Method (ours / reference)");
         for r in &self.robots {
             for (k, &m) in self.methods.iter().enumerate() {
-                if m == Method::Exact {
+                if matches!(m, Method::Exact | Method::EveryPort) {
                     continue;
                 }
                 let mut line = format!(
@@ -557,6 +557,44 @@ impl Report {
         out
     }
 
+    /// The worst port's IK-verified reach of every (robot, procedure) under each method: a setup
+    /// is usable only when every port is reached.
+    pub fn worst_port_markdown(&self) -> String {
+        let mut out = String::new();
+        let labels: Vec<&str> = self.methods.iter().map(|m| m.label()).collect();
+        let _ = writeln!(
+            out,
+            "| Robot | Procedure | {} |\n|---|---|{}",
+            labels.join(" | "),
+            "---|".repeat(labels.len())
+        );
+        for r in &self.robots {
+            for p in &self.procedures {
+                let cols: Vec<String> = self
+                    .methods
+                    .iter()
+                    .map(|&m| {
+                        let worst = self.cell(r, &p.procedure, m).and_then(|c| {
+                            c.reach
+                                .iter()
+                                .min_by(|a, b| a.rate.total_cmp(&b.rate))
+                                .map(|w| format!("{:.1}% (port {})", 100.0 * w.rate, w.port))
+                        });
+                        worst.unwrap_or_else(|| "--".into())
+                    })
+                    .collect();
+                let _ = writeln!(
+                    out,
+                    "| {} | {} | {} |",
+                    robot_label(r),
+                    procedure_label(&p.procedure),
+                    cols.join(" | ")
+                );
+            }
+        }
+        out
+    }
+
     /// The whole Markdown document.
     pub fn markdown(&self, explanation: &str) -> String {
         let mut out = String::new();
@@ -589,6 +627,11 @@ impl Report {
             "## Side by side with the reference's Table II (ours / reference)\n\nThe reference's numbers are transcribed from the paper for comparison only.\n"
         );
         out.push_str(&self.comparison_markdown());
+        let _ = writeln!(
+            out,
+            "\n## The worst port of each setup\n\nA setup can be used for surgery only when every port is reached.\n"
+        );
+        out.push_str(&self.worst_port_markdown());
         let _ = writeln!(out, "\n## Findings\n");
         out.push_str(&self.findings_markdown());
         let _ = writeln!(out, "\n## Why the numbers differ from the reference\n");
