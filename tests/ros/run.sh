@@ -13,9 +13,8 @@ eval "$EXPORTS"
 echo "[ros tests] environment ready in $((SECONDS - t0)) s (venv $TROCAR_ROS_VENV)" >&2
 
 t0=$SECONDS
-NODE_PKGS=(-p trocar-capmap-server -p trocar-port-planner)
-# The placement node joins once nodes/placement is a workspace member (its tests skip otherwise).
-grep -q '"nodes/placement"' "$REPO/Cargo.toml" && NODE_PKGS+=(-p trocar-placement-node)
+# Every node of the suite: the tests fail on a missing binary.
+NODE_PKGS=(-p trocar-capmap-server -p trocar-port-planner -p trocar-placement-node)
 (cd "$REPO" && cargo build --release -p trocar-msgs --examples && cargo build --release "${NODE_PKGS[@]}")
 echo "[ros tests] Rust peers built in $((SECONDS - t0)) s" >&2
 

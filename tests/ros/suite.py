@@ -19,12 +19,8 @@ def node_binary(name: str) -> Path:
     return target_dir() / "release" / name
 
 
-def placement_available() -> bool:
-    """The placement node is built (tests/ros/run.sh builds it when nodes/placement is a workspace member)."""
-    return node_binary("placement").exists()
-
-
-NODES = ALL_NODES if placement_available() else ALL_NODES[:2]
+# Every node runs: a missing binary fails the suite fixture (tests/ros/run.sh builds them all).
+NODES = ALL_NODES
 
 
 def write_params(tmp: Path) -> Path:
@@ -95,9 +91,11 @@ def call(executor, client, request, attempts: int = 3, timeout: float = 8.0):
 
 def wait_ready(node, executor, timeout: float = 60.0) -> None:
     """Until the suite's nodes, services and action are on the graph."""
-    want_services = {"/capmap_server/query_reachability", "/port_planner/plan_tool_base"}
-    if "placement" in NODES:
-        want_services.add("/placement/plan_placement/_action/send_goal")
+    want_services = {
+        "/capmap_server/query_reachability",
+        "/port_planner/plan_tool_base",
+        "/placement/plan_placement/_action/send_goal",
+    }
 
     def ready():
         names = set(node.get_node_names_and_namespaces())

@@ -26,7 +26,7 @@ from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rosutil import REPO, diff, spin_until, to_plain
-from suite import NODES, Suite, call, node_binary, placement_available, wait_ready, wait_until
+from suite import NODES, Suite, call, node_binary, wait_ready, wait_until
 
 LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -38,9 +38,6 @@ RELIABLE = QoSProfile(
 )
 STATUS_SUCCEEDED, STATUS_CANCELED, STATUS_ABORTED = 4, 5, 6
 # The quick goal of these tests: cholecystectomy, two G1, small maps, 40 IK targets per port.
-needs_placement = pytest.mark.skipif(
-    not placement_available(), reason="the placement node is not built (nodes/placement is not a workspace member)"
-)
 GOAL = dict(procedure="cholecystectomy", robots=["g1", "g1"], method="base-mount", n_targets=40, seed=3)
 
 
@@ -122,8 +119,7 @@ def graph_gaps(node, ns: str) -> list[str]:
     services = {n: [f"{n}/{p}" for p in PARAMETER_SERVICES] for n in NODES}
     services["capmap_server"].append("capmap_server/query_reachability")
     services["port_planner"].append("port_planner/plan_tool_base")
-    if "placement" in NODES:
-        services["placement"].append("placement/plan_placement/_action/send_goal")
+    services["placement"].append("placement/plan_placement/_action/send_goal")
     for srvs in services.values():
         for srv in srvs:
             if not node.get_subscriptions_info_by_topic(f"rq{ns}/{srv}Request", no_mangle=True):
@@ -178,10 +174,6 @@ def test_graph_lists_nodes_topics_services_and_action(ros_node, suite):
         "/placement/plan_placement/_action/cancel_goal": "action_msgs/srv/CancelGoal",
         "/capmap_server/get_parameters": "rcl_interfaces/srv/GetParameters",
     }
-
-    if "placement" not in NODES:
-        want_topics = {k: v for k, v in want_topics.items() if "placement" not in k and k != "/tf_static"}
-        want_services = {k: v for k, v in want_services.items() if "placement" not in k}
 
     def seen():
         topics = dict(node.get_topic_names_and_types())  # what `ros2 topic list -t` prints
@@ -643,7 +635,6 @@ def planned(ros_node, suite):
         c.destroy()
 
 
-@needs_placement
 def test_plan_placement_feedback_and_result(planned):
     goal, result, feedback, seconds = planned
     assert result.success, result.message
@@ -672,7 +663,6 @@ def test_plan_placement_feedback_and_result(planned):
     assert seconds <= 1.1 * result.elapsed_s + 4.0
 
 
-@needs_placement
 def test_tf_static_carries_the_placed_frames(ros_node, planned):
     _, result, _, _ = planned
     frames = tf_static(ros_node, ["g1_0/pelvis", "g1_1/pelvis", "g1_0/left_tool_base", "g1_1/right_tool_base"])
@@ -687,7 +677,6 @@ def test_tf_static_carries_the_placed_frames(ros_node, planned):
             assert frames[f"{p.name}/{side}_tool_base"].header.frame_id == f"{p.name}/pelvis"
 
 
-@needs_placement
 def test_placements_are_latched_per_humanoid(ros_node, planned):
     from trocar_msgs.msg import HumanoidPlacement
 
@@ -704,7 +693,6 @@ def test_placements_are_latched_per_humanoid(ros_node, planned):
             node.destroy_subscription(sub)
 
 
-@needs_placement
 def test_recorded_bag_decodes_to_the_same_values(planned):
     """The run's rosbag2 bag, read with two independent readers (mcap-ros2-support, rosbags)."""
     from mcap.reader import make_reader
@@ -770,7 +758,6 @@ def test_recorded_bag_decodes_to_the_same_values(planned):
     assert seen["/placement/plan_placement/result"][0].elapsed_s == result.elapsed_s
 
 
-@needs_placement
 def test_cancel_a_running_goal(ros_node, suite, planned):
     c = Client(ros_node)
     try:
@@ -803,7 +790,6 @@ def test_cancel_a_running_goal(ros_node, suite, planned):
         c.destroy()
 
 
-@needs_placement
 def test_second_goal_while_busy_is_aborted_with_the_reason(ros_node, suite, planned):
     c = Client(ros_node)
     try:
@@ -821,7 +807,6 @@ def test_second_goal_while_busy_is_aborted_with_the_reason(ros_node, suite, plan
         c.destroy()
 
 
-@needs_placement
 @pytest.mark.parametrize(
     "kw, pattern",
     [
@@ -845,7 +830,6 @@ def test_bad_goals_are_aborted_with_a_reason(ros_node, suite, planned, kw, patte
         c.destroy()
 
 
-@needs_placement
 def test_bad_explicit_ports_are_aborted_with_a_reason(ros_node, suite, planned):
     from trocar_msgs.msg import PortSpec
 
@@ -874,7 +858,6 @@ def test_bad_explicit_ports_are_aborted_with_a_reason(ros_node, suite, planned):
         c.destroy()
 
 
-@needs_placement
 def test_explicit_tip_targets_are_used(ros_node, suite, planned):
     """A goal with explicit endoscope targets at port 2: its reach is evaluated on exactly those."""
     from trocar_msgs.msg import PortSpec
@@ -896,7 +879,6 @@ def test_explicit_tip_targets_are_used(ros_node, suite, planned):
         c.destroy()
 
 
-@needs_placement
 def test_goal_id_sent_twice_is_rejected(ros_node, suite, planned):
     from trocar_msgs.action import PlanPlacement
 
@@ -934,7 +916,6 @@ os._exit(0)  # gone without canceling, mid-goal
 """
 
 
-@needs_placement
 def test_a_client_that_disappears_mid_goal_does_not_hang_the_node(ros_node, suite, planned):
     env = dict(os.environ)
     out = subprocess.run([sys.executable, "-c", CLIENT_THAT_VANISHES], env=env, capture_output=True, text=True, timeout=90)
