@@ -38,3 +38,12 @@ pub fn print_json(v: &serde_json::Value) {
 pub fn r12(x: f64) -> f64 {
     (x * 1e12).round() / 1e12
 }
+
+/// Refuse a count past its documented bound, naming the argument and the bound (a count given
+/// without end would abort on allocation or run without end).
+pub fn at_most(what: &str, value: u64, max: u64) -> Result<()> {
+    if value > max {
+        bail!("{what}: {value} is more than the maximum {max}");
+    }
+    Ok(())
+}

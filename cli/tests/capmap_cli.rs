@@ -242,6 +242,52 @@ fn bad_input_exits_2_with_one_line() {
     assert!(!cache.join("capmaps").exists());
 }
 
+/// Every count has a bound, named when refused (unbounded, they aborted on allocation or ran
+/// without end). Refused before anything is built or loaded.
+#[test]
+fn counts_past_their_bound_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = tmp.path();
+    let build = ["capmap", "build", "--robot", "h1"];
+    let bench = ["capmap", "bench", "--robot", "h1"];
+    let cases: [(&[&str], &[&str], &str); 6] = [
+        (
+            &build,
+            &["--samples", "17179869185"],
+            "--samples: 17179869185 is more than the maximum 17179869184",
+        ),
+        (
+            &build,
+            &["--frontier-after", "18446744073709551615"],
+            "--frontier-after: 18446744073709551615 is more than the maximum 17179869184",
+        ),
+        (
+            &bench,
+            &["--samples", "17179869185"],
+            "--samples: 17179869185 is more than the maximum",
+        ),
+        (
+            &bench,
+            &["--recall", "100000001"],
+            "--recall: 100000001 is more than the maximum 100000000",
+        ),
+        (
+            &bench,
+            &["--precision", "1000001"],
+            "--precision: 1000001 is more than the maximum 1000000",
+        ),
+        (
+            &bench,
+            &["--queries", "1000000001"],
+            "--queries: 1000000001 is more than the maximum 1000000000",
+        ),
+    ];
+    for (cmd, extra, needle) in cases {
+        refused(c, &[cmd, extra].concat(), needle);
+    }
+    assert!(!c.join("capmaps").exists());
+}
+
 /// `capmap cache` lists the cache and `--prune` removes only the stale files.
 #[test]
 fn cache_lists_and_prunes_stale_files() {

@@ -253,3 +253,93 @@ fn closed_stdout_is_not_a_panic() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// The project's G1 copied into a fresh temporary directory with `edit(urdf, robot.yaml)`
+/// applied; the path of the robot.yaml.
+fn edited_g1(edit: impl Fn(&mut String, &mut String)) -> (tempfile::TempDir, String) {
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/g1");
+    let mut urdf = std::fs::read_to_string(format!("{src}/g1.urdf")).unwrap();
+    let mut yaml = std::fs::read_to_string(format!("{src}/robot.yaml")).unwrap();
+    edit(&mut urdf, &mut yaml);
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("g1.urdf"), urdf).unwrap();
+    std::fs::write(dir.path().join("robot.yaml"), yaml).unwrap();
+    let path = dir.path().join("robot.yaml").to_str().unwrap().to_string();
+    (dir, path)
+}
+
+/// Regressions of a mutation run of the CLI, each a panic or `null` output before: a 13-joint arm
+/// (`ik` asserted), a cylinder of negative length (parry panicked in `robot info`, `fk`, `ik`),
+/// joint values too large for the output (`fk --json` printed null positions), and an unbounded
+/// `--max-solutions`.
+#[test]
+fn hostile_robots_values_and_counts_are_refused_in_one_line() {
+    let (_d, ok) = edited_g1(|_, _| ());
+    let q7 = "0,0,0,0,0,0,0";
+    json(&[
+        "fk", "--robot", &ok, "--arm", "left", "--joints", q7, "--json",
+    ]);
+    // (The count is checked before the names or the nominal values.)
+    let (_d, thirteen) = edited_g1(|_, yaml| {
+        let seven = yaml.lines().find(|l| l.contains("joints: [left_")).unwrap();
+        let names = vec!["left_elbow_joint"; 13].join(", ");
+        *yaml = yaml.replace(seven, &format!("    joints: [{names}]"));
+    });
+    let pose = ["--pose", "0.3,0.2,0,0,0,0,1", "--position-only"];
+    refused(
+        &[&["ik", "--robot", &thirteen, "--arm", "left"][..], &pose].concat(),
+        "arms.left.joints has 13 joints; at most 12 are supported",
+    );
+    let (_d, cylinder) = edited_g1(|urdf, _| {
+        *urdf = urdf.replacen(r#"length="0.0515""#, r#"length="-0.0515""#, 1);
+    });
+    let needle = "cylinder length: -0.0515 is not a positive number";
+    refused(&["robot", "info", "--robot", &cylinder, "--json"], needle);
+    refused(
+        &["fk", "--robot", &cylinder, "--arm", "left", "--joints", q7],
+        needle,
+    );
+    refused(
+        &[&["ik", "--robot", &cylinder, "--arm", "left"][..], &pose].concat(),
+        needle,
+    );
+    for (q, needle) in [
+        (
+            "0,0,0,0,0,0,1e300",
+            "--joints: left arm: joint 'left_wrist_yaw_joint' value 1e300 is not a number within ±4π rad",
+        ),
+        ("-13,0,0,0,0,0,0", "joint 'left_shoulder_pitch_joint' value -13.0"),
+    ] {
+        refused(
+            &[
+                "fk", "--robot", &ok, "--arm", "left", "--joints", q, "--json",
+            ],
+            needle,
+        );
+    }
+    refused(
+        &[
+            "ik",
+            "--robot",
+            &ok,
+            "--arm",
+            "left",
+            "--pose",
+            "1e300,0,0,0,0,0,1",
+        ],
+        "--pose: position 1e300 is not within ±100 m",
+    );
+    let ik = |n: &'static str| {
+        [
+            &["ik", "--robot", &ok, "--arm", "left", "--max-solutions", n][..],
+            &pose,
+        ]
+        .concat()
+    };
+    refused(
+        &ik("1001"),
+        "--max-solutions: 1001 is more than the maximum 1000",
+    );
+    refused(&ik("18446744073709551615"), "the maximum 1000");
+    json(&[&ik("3")[..], &["--json"]].concat());
+}

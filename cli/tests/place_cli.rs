@@ -126,6 +126,27 @@ fn place_json_contract() {
 
 #[test]
 fn bad_input_is_refused_with_one_line() {
+    // Counts past their bounds, refused before any map is loaded.
+    let place = [
+        "place",
+        "--procedure",
+        "cholecystectomy",
+        "--robots",
+        "g1,g1",
+        "--quick",
+    ];
+    refused(
+        &[&place[..], &["--samples", "100001"]].concat(),
+        "--samples: 100001 is more than the maximum 100000",
+    );
+    refused(
+        &[&place[..], &["--verify", "18446744073709551615"]].concat(),
+        "--verify: 18446744073709551615 is more than the maximum 100000",
+    );
+    refused(
+        &["reproduce", "--quick", "--samples", "100001"],
+        "--samples: 100001 is more than the maximum 100000",
+    );
     refused(
         &["place", "--procedure", "appendectomy", "--robots", "g1,g1"],
         "unknown procedure 'appendectomy'",

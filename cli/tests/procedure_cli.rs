@@ -226,6 +226,28 @@ fn bad_input_exits_2_with_a_reason() {
     assert!(
         fails_sample(&["--port", "1", "-n", "5", "--roll-samples", "0"]).contains("--roll-samples")
     );
+    // Counts past their bounds (unbounded, they aborted on allocation or ran without end).
+    for (extra, needle) in [
+        (
+            &["-n", "1000001"][..],
+            "-n/--count: 1000001 is more than the maximum 1000000",
+        ),
+        (
+            &["-n", "18446744073709551615"],
+            "-n/--count: 18446744073709551615 is more than",
+        ),
+        (
+            &["-n", "5", "--roll-samples", "361"],
+            "--roll-samples: 361 is more than the maximum 360",
+        ),
+        (
+            &["-n", "10000", "--roll-samples", "360"],
+            "-n/--count × --roll-samples: 3600000 is more than the maximum 2000000",
+        ),
+    ] {
+        let e = fails_sample(&[&["--port", "1"][..], extra].concat());
+        assert!(e.contains(needle), "{extra:?}: {e}");
+    }
     assert!(fails(&[
         "procedure",
         "show",

@@ -75,9 +75,7 @@ fn recall_precision_and_reach() {
     // map. Likewise H1-2 was at 0.987 with clamped steps only; a second try from each start with
     // the limits held gives G1 0.997, H1 1.000, H1-2 1.000.
     for name in ["g1", "h1", "h1_2"] {
-        let Some(robot) = project_robot(name) else {
-            continue;
-        };
+        let robot = project_robot(name);
         let m = map(&robot, Side::Left, &coarse(4_000_000));
         let recall = validate::recall(&m, &robot, Side::Left, 100_000, 0xabc);
         let mirrored = validate::recall(&m, &robot, Side::Right, 20_000, 0xabd);
@@ -117,9 +115,7 @@ fn recall_precision_and_reach() {
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map() {
     // (H1 at 0.1 m × 20 × 4 gives 0.979 in 2 minutes; not run here.)
-    let Some(robot) = project_robot("g1") else {
-        return;
-    };
+    let robot = project_robot("g1");
     let o = BuildOptions {
         samples: None,
         ..coarse(0)
@@ -217,9 +213,7 @@ fn mirrored_left_map_agrees_with_a_right_map() {
 /// bug), must not agree.
 #[test]
 fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
-    let Some(robot) = project_robot("g1") else {
-        return;
-    };
+    let robot = project_robot("g1");
     let coords = |m: &CapabilityMap| -> HashSet<BinCoords> {
         m.reachable_bins().map(|(b, _)| m.bin_coords(b)).collect()
     };
@@ -307,9 +301,7 @@ fn mirrored_left_map_agrees_with_a_right_map_from_mirrored_draws() {
 #[test]
 fn completion_leaves_under_one_percent_to_the_next_doubling() {
     for name in ["g1", "h1", "h1_2"] {
-        let Some(robot) = project_robot(name) else {
-            continue;
-        };
+        let robot = project_robot(name);
         let r = converged(name, &robot);
         let growth: Vec<f64> = r
             .convergence
@@ -335,9 +327,7 @@ fn completion_leaves_under_one_percent_to_the_next_doubling() {
 
 #[test]
 fn h1_has_far_fewer_orientations_per_voxel_than_g1() {
-    let (Some(g1), Some(h1)) = (project_robot("g1"), project_robot("h1")) else {
-        return;
-    };
+    let (g1, h1) = (project_robot("g1"), project_robot("h1"));
     let o = coarse(8_000_000);
     let g = map(&g1, Side::Left, &o).stats(None);
     let h = map(&h1, Side::Left, &o).stats(None);
@@ -354,9 +344,7 @@ fn h1_has_far_fewer_orientations_per_voxel_than_g1() {
 /// roll step. Both builds converge.
 #[test]
 fn diagonal_rolls_cost_many_configurations_for_few_bins() {
-    let Some(robot) = project_robot("h1_2") else {
-        return;
-    };
+    let robot = project_robot("h1_2");
     // Face only is the default (the same build as the convergence test's).
     assert!(BuildOptions::default()
         .frontier
@@ -385,9 +373,7 @@ fn diagonal_rolls_cost_many_configurations_for_few_bins() {
 /// 0.05 m × 50 × 8) and loses no voxel. Both builds converge; the option is off by default.
 #[test]
 fn holding_limits_reaches_bins_clamping_misses() {
-    let Some(robot) = project_robot("h1_2") else {
-        return;
-    };
+    let robot = project_robot("h1_2");
     assert!(BuildOptions::default()
         .frontier
         .is_some_and(|fr| !fr.hold_limits));

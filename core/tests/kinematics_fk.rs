@@ -95,14 +95,20 @@ fn authored_models_match_pinocchio_on_original_urdfs() {
     }
 }
 
-fn shared() -> Option<PathBuf> {
+/// The original Unitree descriptions in `../shared` (present in CI): a required fixture.
+fn shared() -> PathBuf {
     let p = root().join("../shared/robots/unitree");
-    p.is_dir().then_some(p)
+    assert!(
+        p.is_dir(),
+        "{} is missing: these tests need the shared fixtures",
+        p.display()
+    );
+    p
 }
 
 /// A robot.yaml for an original Unitree URDF (arm chains only; no meshes needed for FK).
-fn original(name: &str) -> Option<Robot> {
-    let dir = shared()?;
+fn original(name: &str) -> Robot {
+    let dir = shared();
     let (urdf, tip, joints): (&str, &str, &[&str]) = match name {
         "g1" => (
             "g1_description/g1_29dof_rev_1_0.urdf",
@@ -153,18 +159,14 @@ fn original(name: &str) -> Option<Robot> {
     );
     let cfg = RobotConfig::from_yaml(&yaml, Path::new("inline.yaml")).unwrap();
     let text = std::fs::read_to_string(dir.join(urdf)).unwrap();
-    Some(Robot::from_parts(cfg, &text, &|_| None).unwrap())
+    Robot::from_parts(cfg, &text, &|_| None).unwrap()
 }
 
 #[test]
 fn loader_and_fk_match_pinocchio_on_the_original_files() {
-    let Some(_) = shared() else {
-        eprintln!("skipped: ../shared/robots/unitree not present");
-        return;
-    };
     for name in ["g1", "h1", "h1_2"] {
         // H1-2's file has <material> elements without a name: the loader must tolerate them.
-        let robot = original(name).unwrap();
+        let robot = original(name);
         let (dp, da, n) = compare(&robot, name);
         eprintln!("original {name}: {n} poses, max |dp| {dp:.2e} m, max |dθ| {da:.2e} rad");
         assert!(dp <= 1e-9 && da <= 1e-9, "{name}: {dp:e} m, {da:e} rad");
@@ -173,10 +175,7 @@ fn loader_and_fk_match_pinocchio_on_the_original_files() {
 
 #[test]
 fn h1_2_original_is_rejected_by_plain_urdf_rs_but_loads_here() {
-    let Some(dir) = shared() else {
-        eprintln!("skipped: ../shared/robots/unitree not present");
-        return;
-    };
+    let dir = shared();
     let text = std::fs::read_to_string(dir.join("h1_2_description/h1_2_handless.urdf")).unwrap();
     assert!(
         urdf_rs::read_from_string(&text).is_err(),

@@ -151,9 +151,6 @@ proptest! {
 fn mirrored_arm_gets_reflected_seeds() {
     use trocar::kinematics::{fk_all, ArmScratch};
     for name in ["g1", "h1", "h1_2"] {
-        if resolve_robot(name).is_err() {
-            continue;
-        }
         let m = model(name);
         let right = &m.arms[1];
         assert!(right.mirrored, "{name}");
@@ -180,9 +177,7 @@ fn mirrored_arm_gets_reflected_seeds() {
 /// Placement refuses a capability map of another robot, naming both.
 #[test]
 fn a_map_of_another_robot_is_refused() {
-    let (Ok(_), Ok(path)) = (resolve_robot("g1"), resolve_robot("h1")) else {
-        return;
-    };
+    let path = resolve_robot("h1").unwrap();
     let g1 = model("g1");
     let h1 = std::sync::Arc::new(trocar::robot::Robot::load(&path).unwrap());
     let e = trocar::placement::RobotModel::new(h1, g1.arms[0].map.clone())

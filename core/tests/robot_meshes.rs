@@ -85,10 +85,11 @@ fn package_and_relative_mesh_paths_resolve_to_hulls() {
 fn original_g1_loads_with_its_stl_meshes() {
     let dir =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/robots/unitree/g1_description");
-    if !dir.is_dir() {
-        eprintln!("skipped: ../shared not present");
-        return;
-    }
+    assert!(
+        dir.is_dir(),
+        "{} is missing: this test needs the shared fixtures",
+        dir.display()
+    );
     let y = "name: g1o\nurdf: g1_29dof_rev_1_0.urdf\nbase_frame: pelvis\nstanding_base_height: 0.79\nfootprint: {length: 0.3, width: 0.5}\narms:\n  left:\n    tip_link: left_wrist_yaw_link\n    joints: [left_shoulder_pitch_joint]\n    ee_frame: le\n    nominal: [0]\n  right:\n    tip_link: right_wrist_yaw_link\n    joints: [right_shoulder_pitch_joint]\n    ee_frame: re\n    nominal: [0]\n";
     let cfg = RobotConfig::from_yaml(y, Path::new("inline")).unwrap();
     let text = std::fs::read_to_string(dir.join("g1_29dof_rev_1_0.urdf")).unwrap();

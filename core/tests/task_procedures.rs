@@ -110,15 +110,17 @@ fn layouts_follow_the_reference() {
             "{} camera at {cam:?}",
             p.name
         );
-        // Cones stay inside the patient, above the table top.
+        // Cones stay above the table top and point into the patient (whether they stay inside
+        // it: `cones_stay_inside_the_patient`).
         for port in &p.ports {
+            let c = &port.cone;
             assert!(
-                port.cone.sample_points(2000, 1).iter().all(|q| q.z > 0.0),
+                c.sample_points(2000, 1).iter().all(|q| q.z > 0.0),
                 "{} port {}",
                 p.name,
                 port.id
             );
-            assert!(port.cone.axis.z < 0.0, "cones point into the patient");
+            assert!(c.axis.z < 0.0, "cones point into the patient");
         }
         // Two humanoids, each on one port or two neighbouring ports, one port per arm.
         let groups = p.humanoid_ports();
@@ -516,4 +518,69 @@ fn tools_are_found_relative_to_the_procedure_file() {
     );
     assert_eq!(p.port(2).unwrap().arm, Side::Left);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Each cone (the task space of its port) lies inside the patient, the union of the procedure's
+/// solids, and above the table top: 2000 points of its volume and 64 on each of its two rims
+/// (its outermost points) are inside.
+#[test]
+#[ignore = "fails: sleeve_gastrectomy's cones, and port 1 of cholecystectomy and inguinal_hernia at their far rims, reach past the torso; the procedure data or the claim must change (issue 24)"]
+fn cones_stay_inside_the_patient() {
+    let mut outside = Vec::new();
+    for p in all() {
+        let depth_in = |q: &Vector3<f64>| {
+            p.patient
+                .iter()
+                .map(|b| b.solid.signed_distance(q))
+                .fold(f64::INFINITY, f64::min)
+        };
+        for port in &p.ports {
+            let c = &port.cone;
+            let a = c.axis.into_inner();
+            let m1 = a
+                .cross(&if a.x.abs() < 0.9 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                })
+                .normalize();
+            let m2 = a.cross(&m1);
+            let rims: Vec<Vector3<f64>> = [c.r_min, c.r_max]
+                .into_iter()
+                .flat_map(|z| {
+                    (0..64).map(move |k| {
+                        let az = std::f64::consts::TAU * k as f64 / 64.0;
+                        let rho = z * c.half_angle.tan() * (1.0 - 1e-9);
+                        c.apex + a * z + (m1 * az.cos() + m2 * az.sin()) * rho
+                    })
+                })
+                .collect();
+            for (points, what) in [(c.sample_points(2000, 1), "volume"), (rims, "rim")] {
+                assert!(
+                    points.iter().all(|q| c.contains(q)),
+                    "{} port {}",
+                    p.name,
+                    port.id
+                );
+                let out: Vec<f64> = points
+                    .iter()
+                    .map(depth_in)
+                    .zip(&points)
+                    .filter(|(d, q)| *d >= 0.0 || q.z <= 0.0)
+                    .map(|(d, _)| d)
+                    .collect();
+                if !out.is_empty() {
+                    let worst = out.iter().fold(0.0f64, |a, b| a.max(*b));
+                    outside.push(format!(
+                        "{} port {} {what}: {} of {} points outside, up to {worst:.4} m",
+                        p.name,
+                        port.id,
+                        out.len(),
+                        points.len()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(outside.is_empty(), "{outside:#?}");
 }

@@ -2,7 +2,7 @@
 
 mod plot;
 
-use crate::util::{load_robot, parse_list, print_json};
+use crate::util::{at_most, load_robot, parse_list, print_json};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -19,6 +19,13 @@ use trocar::capmap::{
 };
 use trocar::geometry::pose_from_xyz_quat;
 use trocar::robot::{resolve_robot, Robot, Side};
+
+/// Most configurations a build samples (`--samples`, `--frontier-after`).
+const MAX_SAMPLES: u64 = 1 << 34;
+/// Most poses of the bench's recall check, bins of its precision check, and timed queries.
+const MAX_RECALL: u64 = 100_000_000;
+const MAX_PRECISION: u64 = 1_000_000;
+const MAX_QUERIES: u64 = 1_000_000_000;
 
 #[derive(Subcommand)]
 pub enum CapmapCmd {
@@ -80,7 +87,8 @@ pub struct BuildArgs {
     robot: String,
     #[arg(long, default_value = "left")]
     arm: String,
-    /// Sample exactly this many configurations (default: until doubling adds < 1 % bins).
+    /// Sample exactly this many configurations (default: until doubling adds < 1 % bins; at
+    /// most 2³⁴).
     #[arg(long)]
     samples: Option<u64>,
     /// Output file (default: the cache, where `query` and `plot` find it).
@@ -108,7 +116,8 @@ pub struct BuildArgs {
 
 #[derive(Args, Clone)]
 pub struct FrontierArgs {
-    /// Uniform samples before the completion phase (IK steps into unreached bins next to reached ones).
+    /// Uniform samples before the completion phase (IK steps into unreached bins next to reached
+    /// ones; at most 2³⁴).
     #[arg(long, default_value_t = Frontier::default().after)]
     frontier_after: u64,
     /// Uniform sampling only (no completion phase).
@@ -125,13 +134,14 @@ pub struct FrontierArgs {
 }
 
 impl FrontierArgs {
-    fn frontier(&self) -> Option<Frontier> {
-        (!self.no_frontier).then(|| Frontier {
+    fn frontier(&self) -> Result<Option<Frontier>> {
+        at_most("--frontier-after", self.frontier_after, MAX_SAMPLES)?;
+        Ok((!self.no_frontier).then(|| Frontier {
             after: self.frontier_after,
             diagonal_rolls: self.diagonal_rolls,
             hold_limits: self.hold_limits,
             ..Frontier::default()
-        })
+        }))
     }
 }
 
@@ -195,16 +205,16 @@ pub struct BenchArgs {
     arm: String,
     #[command(flatten)]
     grid: GridArgs,
-    /// Poses for the recall check.
+    /// Poses for the recall check (at most 10⁸).
     #[arg(long, default_value_t = 100_000)]
     recall: u64,
-    /// Bins for the IK precision check.
+    /// Bins for the IK precision check (at most 10⁶).
     #[arg(long, default_value_t = 1000)]
     precision: u64,
-    /// Random single-pose queries timed.
+    /// Random single-pose queries timed (at most 10⁹).
     #[arg(long, default_value_t = 1_000_000)]
     queries: u64,
-    /// Sample this many configurations instead of building to convergence.
+    /// Sample this many configurations instead of building to convergence (at most 2³⁴).
     #[arg(long)]
     samples: Option<u64>,
     #[command(flatten)]
@@ -276,6 +286,7 @@ fn options(
     growth: f64,
     frontier: Option<Frontier>,
 ) -> Result<BuildOptions> {
+    at_most("--samples", samples.unwrap_or(0), MAX_SAMPLES)?;
     Ok(BuildOptions {
         grid,
         sampler: sampler.parse::<Sampler>()?,
@@ -296,7 +307,7 @@ fn build_cmd(a: BuildArgs) -> Result<()> {
         &a.sampler,
         a.seed,
         a.growth,
-        a.frontier.frontier(),
+        a.frontier.frontier()?,
     )?;
     let opts = BuildOptions {
         mirrored_draws: a.mirrored_draws,
@@ -573,6 +584,11 @@ fn plot_cmd(a: PlotArgs) -> Result<()> {
 }
 
 fn bench_cmd(a: BenchArgs) -> Result<()> {
+    at_most("--samples", a.samples.unwrap_or(0), MAX_SAMPLES)?;
+    at_most("--recall", a.recall, MAX_RECALL)?;
+    at_most("--precision", a.precision, MAX_PRECISION)?;
+    at_most("--queries", a.queries, MAX_QUERIES)?;
+    let frontier = a.frontier.frontier()?;
     let side: Side = a.arm.parse()?;
     let mut rows = Vec::new();
     for name in a.robot.split(',').map(str::trim).filter(|s| !s.is_empty()) {
@@ -581,7 +597,7 @@ fn bench_cmd(a: BenchArgs) -> Result<()> {
         let opts = BuildOptions {
             grid: a.grid.params(),
             samples: a.samples,
-            frontier: a.frontier.frontier(),
+            frontier: frontier.clone(),
             ..BuildOptions::default()
         };
         eprintln!("{name}: building the {side} arm map at {}", opts.grid);

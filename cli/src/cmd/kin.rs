@@ -1,6 +1,6 @@
 //! `trocar robot info`, `trocar fk`, `trocar ik`.
 
-use crate::util::{load_robot, parse_list, print_json, r12};
+use crate::util::{at_most, load_robot, parse_list, print_json, r12};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use serde_json::json;
@@ -9,7 +9,11 @@ use trocar::kinematics::ik::IkScratch;
 use trocar::kinematics::{
     fk_all, ik as solve_ik, ArmScratch, CollisionScratch, IkOptions, IkTarget, SelfCollision,
 };
+use trocar::robot::limits::MAX_LENGTH;
 use trocar::robot::Side;
+
+/// Most IK solutions one `ik` returns.
+const MAX_SOLUTIONS: u64 = 1000;
 
 #[derive(Subcommand)]
 pub enum RobotCmd {
@@ -29,7 +33,8 @@ pub struct FkArgs {
     robot: String,
     #[arg(long)]
     arm: String,
-    /// Joint values (rad), comma-separated, in chain order.
+    /// Joint values (rad; m for prismatic joints), comma-separated, in chain order; each within
+    /// ±4π rad (±100 m).
     #[arg(long, allow_hyphen_values = true)]
     joints: String,
     #[arg(long)]
@@ -42,13 +47,14 @@ pub struct IkArgs {
     robot: String,
     #[arg(long)]
     arm: String,
-    /// Target pose of the end-effector in the base frame: x,y,z,qx,qy,qz,qw.
+    /// Target pose of the end-effector in the base frame: x,y,z,qx,qy,qz,qw (x, y, z within
+    /// ±100 m).
     #[arg(long, allow_hyphen_values = true)]
     pose: String,
     /// Reach the position only (orientation free).
     #[arg(long)]
     position_only: bool,
-    /// Return up to this many distinct solutions.
+    /// Return up to this many distinct solutions (at most 1000).
     #[arg(long, default_value_t = 1)]
     max_solutions: usize,
     /// Only return self-collision-free solutions.
@@ -127,6 +133,9 @@ pub fn fk(a: FkArgs) -> Result<()> {
             q.len()
         );
     }
+    robot
+        .check_arm_values(side, &q)
+        .map_err(|e| anyhow::anyhow!("--joints: {e}"))?;
     let mut s = ArmScratch::new(arm);
     let ee = fk_all(arm, &mut s, &q).to_iso();
     let coll = SelfCollision::new(&robot, side);
@@ -161,11 +170,15 @@ pub fn ik(a: IkArgs) -> Result<()> {
     let robot = load_robot(&a.robot)?;
     let side: Side = a.arm.parse()?;
     let arm = robot.arm(side);
-    let pose = pose_from_xyz_quat(&parse_list(&a.pose, "--pose")?)
-        .map_err(|e| anyhow::anyhow!("--pose: {e}"))?;
+    let values = parse_list(&a.pose, "--pose")?;
+    if let Some(v) = values.iter().take(3).find(|v| v.abs() > MAX_LENGTH) {
+        bail!("--pose: position {v:?} is not within ±{MAX_LENGTH} m");
+    }
+    let pose = pose_from_xyz_quat(&values).map_err(|e| anyhow::anyhow!("--pose: {e}"))?;
     if a.max_solutions == 0 {
         bail!("--max-solutions must be at least 1");
     }
+    at_most("--max-solutions", a.max_solutions as u64, MAX_SOLUTIONS)?;
     let target = if a.position_only {
         IkTarget::Position(pose.translation.vector)
     } else {

@@ -2,7 +2,7 @@
 //! per-port predicted (map) and IK-verified reach. Also the shared machinery of `trocar reproduce`:
 //! map loading, target sampling, planning and evaluation.
 
-use crate::util::{load_robot, print_json};
+use crate::util::{at_most, load_robot, print_json};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -21,6 +21,9 @@ use trocar::placement::RobotModel;
 use trocar::robot::Side;
 use trocar::task::procedure::Procedure;
 
+/// Most tool-tip targets per port (`--samples`, `--verify`; also `reproduce --samples`).
+pub const MAX_TARGETS: u64 = 100_000;
+
 #[derive(Args)]
 pub struct PlaceArgs {
     /// Procedure name (config/procedures/<name>.yaml) or path to a procedure YAML.
@@ -32,7 +35,7 @@ pub struct PlaceArgs {
     /// heuristic | base | base-mount | exact.
     #[arg(long)]
     pub method: Option<String>,
-    /// Tool-tip targets per port for the IK-verified reach (reference: 10⁴).
+    /// Tool-tip targets per port for the IK-verified reach (reference: 10⁴; at most 10⁵).
     #[arg(long)]
     pub samples: Option<usize>,
     /// Seed of the targets (evaluation set; the optimization subsample derives from it).
@@ -45,7 +48,7 @@ pub struct PlaceArgs {
     #[arg(long)]
     pub quick: bool,
     /// Also re-evaluate the first N targets of every port from scratch (fresh IK, random restarts,
-    /// no map) as an audit of the reported reach.
+    /// no map) as an audit of the reported reach (at most 10⁵).
     #[arg(long, default_value_t = 0)]
     pub verify: usize,
     #[arg(long)]
@@ -308,6 +311,8 @@ pub fn run(a: PlaceArgs) -> Result<()> {
     if samples == 0 {
         bail!("--samples must be positive");
     }
+    at_most("--samples", samples as u64, MAX_TARGETS)?;
+    at_most("--verify", a.verify as u64, MAX_TARGETS)?;
     let (models, map_s) = load_models(&names, MapSettings::new(a.quick))?;
     let t_targets = Instant::now();
     let (opt, eval) = sample_targets(&procedure, samples, opts.optimization_samples, a.seed)?;

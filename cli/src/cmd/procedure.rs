@@ -1,6 +1,6 @@
 //! `trocar procedure list | show | sample`.
 
-use crate::util::print_json;
+use crate::util::{at_most, print_json};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use nalgebra::Vector3;
@@ -36,6 +36,11 @@ pub struct ShowArgs {
     json: bool,
 }
 
+/// Most targets of one `sample`, roll samples per target, and candidates (their product).
+const MAX_COUNT: u64 = 1_000_000;
+const MAX_ROLL_SAMPLES: u64 = 360;
+const MAX_CANDIDATES: u64 = 2_000_000;
+
 #[derive(Args)]
 pub struct SampleArgs {
     /// Procedure name or path to a procedure YAML.
@@ -43,7 +48,7 @@ pub struct SampleArgs {
     /// Port id (1-based, as listed by `procedure show`).
     #[arg(long)]
     port: usize,
-    /// Number of tool-tip targets.
+    /// Number of tool-tip targets (at most 10⁶, and count × roll samples at most 2·10⁶).
     #[arg(short = 'n', long = "count", default_value_t = 10_000)]
     n: usize,
     /// Write targets, candidates and statistics as JSON to this file.
@@ -51,7 +56,7 @@ pub struct SampleArgs {
     out: Option<std::path::PathBuf>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Samples of the free tool-base roll about the shaft (wristed tools).
+    /// Samples of the free tool-base roll about the shaft (wristed tools; at most 360).
     #[arg(long, default_value_t = RcmOptions::default().roll_samples)]
     roll_samples: usize,
     /// Table height (m); default: the procedure's default height.
@@ -292,6 +297,13 @@ fn sample(a: SampleArgs) -> Result<()> {
     if a.roll_samples == 0 {
         bail!("--roll-samples must be at least 1");
     }
+    at_most("-n/--count", a.n as u64, MAX_COUNT)?;
+    at_most("--roll-samples", a.roll_samples as u64, MAX_ROLL_SAMPLES)?;
+    at_most(
+        "-n/--count × --roll-samples",
+        a.n as u64 * a.roll_samples as u64,
+        MAX_CANDIDATES,
+    )?;
     let p = load(&a.procedure)?;
     let h = table_height(&p, a.table_height)?;
     let port = p.port(a.port)?;

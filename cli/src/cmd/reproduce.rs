@@ -25,7 +25,8 @@ pub struct ReproduceArgs {
     /// Output directory (default: report, or report/quick with --quick).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Tool-tip targets per port for the IK-verified reach (default 10⁴, 400 with --quick).
+    /// Tool-tip targets per port for the IK-verified reach (default 10⁴, 400 with --quick; at
+    /// most 10⁵).
     #[arg(long)]
     pub samples: Option<usize>,
     #[arg(long, default_value_t = 0)]
@@ -97,6 +98,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     if samples == 0 {
         bail!("--samples must be positive");
     }
+    crate::util::at_most("--samples", samples as u64, super::place::MAX_TARGETS)?;
     let out = a
         .out
         .clone()

@@ -284,11 +284,18 @@ impl ArmChain {
         self.segs[i].axis.vector() * self.segs[i].sign
     }
 
-    /// Distance from the first joint's origin to the EE at any configuration is at most this (m).
+    /// Distance from the first joint's origin to the EE at any configuration is at most this (m):
+    /// the fixed offsets from joint to joint and to the EE, plus each prismatic joint's longest
+    /// travel within its limits.
     pub fn reach_bound(&self) -> f64 {
         let mut r = self.last_to_ee.p.norm();
         for s in self.segs.iter().skip(1) {
             r += s.origin.p.norm();
+        }
+        for (i, s) in self.segs.iter().enumerate() {
+            if s.prismatic {
+                r += self.lower[i].abs().max(self.upper[i].abs());
+            }
         }
         r
     }

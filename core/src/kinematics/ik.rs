@@ -90,7 +90,7 @@ impl IkScratch {
     }
 }
 
-const MAX_DOF: usize = 12;
+pub const MAX_DOF: usize = 12;
 /// Every this many iterations the cost must have dropped by STALL_RATIO, or the attempt restarts.
 const STALL_WINDOW: usize = 8;
 const STALL_RATIO: f64 = 0.25;

@@ -1,5 +1,6 @@
 //! `robot.yaml`: what the URDF does not say (base frame, arm chains, end-effector offsets, mounts, touches).
 
+use super::limits::{check_angles, check_lengths, within, MAX_DOF, MAX_LENGTH};
 use super::{RobotError, Side};
 use crate::geometry::iso_xyz_rpy;
 use nalgebra::Isometry3;
@@ -88,6 +89,14 @@ impl RobotConfig {
             if arm.joints.is_empty() {
                 return Err(err(format!("arms.{side}.joints is empty")));
             }
+            if arm.joints.len() > MAX_DOF {
+                return Err(RobotError::TooManyJoints {
+                    path: path.to_path_buf(),
+                    arm: side,
+                    count: arm.joints.len(),
+                    max: MAX_DOF,
+                });
+            }
             if arm.nominal.len() != arm.joints.len() {
                 return Err(err(format!(
                     "arms.{side}.nominal has {} values for {} joints",
@@ -95,34 +104,41 @@ impl RobotConfig {
                     arm.joints.len()
                 )));
             }
-            let finite = arm.nominal.iter().all(|v| v.is_finite())
-                && arm
-                    .ee_offset
-                    .xyz
-                    .iter()
-                    .chain(&arm.ee_offset.rpy)
-                    .all(|v| v.is_finite());
-            if !finite {
-                return Err(err(format!("arms.{side}: non-finite number")));
+            // Nominal values are bounded by each joint's kind once the URDF is read.
+            if !arm.nominal.iter().all(|v| v.is_finite()) {
+                return Err(err(format!("arms.{side}.nominal: non-finite number")));
             }
+            check_lengths(&format!("arms.{side}.ee_offset.xyz"), &arm.ee_offset.xyz)
+                .and_then(|()| {
+                    check_angles(&format!("arms.{side}.ee_offset.rpy"), &arm.ee_offset.rpy)
+                })
+                .map_err(err)?;
         }
-        if !(cfg.standing_base_height.is_finite() && cfg.standing_base_height > 0.0) {
-            return Err(err("standing_base_height must be a positive number".into()));
-        }
+        let positive = |field: &str, v: f64| {
+            if within(v, MAX_LENGTH) && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{field}: {v:?} is not a positive number up to {MAX_LENGTH} m"
+                ))
+            }
+        };
+        positive("standing_base_height", cfg.standing_base_height)
+            .and_then(|()| positive("footprint.length", cfg.footprint.length))
+            .and_then(|()| positive("footprint.width", cfg.footprint.width))
+            .and_then(|()| check_lengths("crouch_range", &cfg.crouch_range))
+            .and_then(|()| check_lengths("footprint.x_offset", &[cfg.footprint.x_offset]))
+            .and_then(|()| check_lengths("tool_mount.translation", &cfg.tool_mount.translation))
+            .map_err(err)?;
         let [c0, c1] = cfg.crouch_range;
-        if !(c0.is_finite() && c1.is_finite() && 0.0 <= c0 && c0 <= c1) {
+        if !(0.0 <= c0 && c0 <= c1) {
             return Err(err(format!(
                 "crouch_range [{c0}, {c1}] must satisfy 0 <= lo <= hi"
             )));
         }
-        if !(cfg.footprint.length > 0.0 && cfg.footprint.width > 0.0) {
-            return Err(err("footprint length and width must be positive".into()));
-        }
-        if !cfg.footprint.x_offset.is_finite() {
-            return Err(err("footprint.x_offset: non-finite number".into()));
-        }
-        if !cfg.tool_mount.translation.iter().all(|v| v.is_finite()) {
-            return Err(err("tool_mount.translation: non-finite number".into()));
+        // Locked values too are bounded by their joint's kind once the URDF is read.
+        if let Some((joint, v)) = cfg.locked_joints.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(err(format!("locked_joints.{joint}: {v:?} is not finite")));
         }
         Ok(cfg)
     }

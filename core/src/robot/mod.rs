@@ -1,6 +1,7 @@
 //! Robot descriptions: `robot.yaml` configuration, URDF loading, and the immutable [`Robot`] model.
 
 mod config;
+pub mod limits;
 mod model;
 pub mod urdf;
 
@@ -103,6 +104,38 @@ pub enum RobotError {
     },
     #[error("link '{tip}' is not a descendant of base frame '{base}'")]
     NotDescendant { base: String, tip: String },
+    #[error("{path}: larger than {max} bytes")]
+    TooLarge { path: PathBuf, max: u64 },
+    #[error("malformed URDF: elements nested deeper than {max}")]
+    XmlTooDeep { max: usize },
+    #[error("malformed URDF: more than {max} links or joints")]
+    TooManyLinks { max: usize },
+    #[error("{path}: arms.{arm}.joints has {count} joints; at most {max} are supported")]
+    TooManyJoints {
+        path: PathBuf,
+        arm: Side,
+        count: usize,
+        max: usize,
+    },
+    #[error("arms.{arm}.tip_link '{tip}' is not reached by the chain from base_frame '{base}'")]
+    TipNotReached {
+        arm: Side,
+        tip: String,
+        base: String,
+    },
+    #[error("collision {index} of link '{link}': {message}")]
+    BadShape {
+        link: String,
+        index: usize,
+        message: String,
+    },
+    #[error("{arm} arm: joint '{joint}' value {value:?} is not a number within {bound}")]
+    JointValue {
+        arm: Side,
+        joint: String,
+        value: f64,
+        bound: String,
+    },
     #[error("mesh '{path}' of link '{link}': {message}")]
     Mesh {
         link: String,

@@ -1,5 +1,9 @@
 //! The immutable robot model: configuration, checked URDF tree, arm chains and collision shapes.
 
+use super::limits::{
+    bound_text, check_angles, check_lengths, joint_bound, read_bounded, read_text_bounded, within,
+    MAX_CONFIG_BYTES, MAX_LENGTH, MAX_MESH_BYTES, MAX_MESH_SCALE, MAX_URDF_BYTES,
+};
 use super::urdf::UrdfTree;
 use super::{RobotConfig, RobotError, Side};
 use crate::geometry::iso_xyz_rpy;
@@ -60,17 +64,11 @@ pub struct Robot {
 impl Robot {
     /// Load `robot.yaml` (and the URDF it names, and collision meshes found next to it).
     pub fn load(yaml_path: &Path) -> Result<Robot, RobotError> {
-        let read = |p: &Path| {
-            std::fs::read_to_string(p).map_err(|source| RobotError::Io {
-                path: p.to_path_buf(),
-                source,
-            })
-        };
-        let yaml = read(yaml_path)?;
+        let yaml = read_text_bounded(yaml_path, MAX_CONFIG_BYTES)?;
         let config = RobotConfig::from_yaml(&yaml, yaml_path)?;
         let dir = yaml_path.parent().unwrap_or(Path::new("."));
         let urdf_path = dir.join(&config.urdf);
-        let urdf = read(&urdf_path)?;
+        let urdf = read_text_bounded(&urdf_path, MAX_URDF_BYTES)?;
         let urdf_dir = urdf_path.parent().unwrap_or(Path::new(".")).to_path_buf();
         Robot::from_parts(config, &urdf, &|uri| resolve_mesh(&urdf_dir, uri))
     }
@@ -93,6 +91,7 @@ impl Robot {
                 tree.link(l)?;
             }
         }
+        check_joint_values(&tree, &config, base_link)?;
         let model_hash = kinematic_hash(&config, urdf_text);
         let (shapes, missing_meshes) = collision_shapes(&tree, mesh)?;
         let left = ArmChain::new(&tree, &config, Side::Left)?;
@@ -110,6 +109,17 @@ impl Robot {
 
     pub fn name(&self) -> &str {
         &self.config.name
+    }
+
+    /// Refuse joint values of `side`'s arm that are not finite or past the physical bound of their
+    /// joint's kind ([`MAX_ANGLE`] rad, [`MAX_LENGTH`] m), naming the joint. Values outside the
+    /// joint limits but within the bounds pass (see [`ArmChain::within_limits`]).
+    pub fn check_arm_values(&self, side: Side, q: &[f64]) -> Result<(), RobotError> {
+        let arm = self.arm(side);
+        for (name, v) in arm.joint_names.iter().zip(q) {
+            joint_value(&self.tree, side, name, *v)?;
+        }
+        Ok(())
     }
 
     pub fn arm(&self, side: Side) -> &Arc<ArmChain> {
@@ -191,6 +201,60 @@ impl Robot {
     }
 }
 
+/// `Err` naming the joint unless `v` is within its kind's physical bound.
+fn joint_value(tree: &UrdfTree, arm: Side, joint: &str, v: f64) -> Result<(), RobotError> {
+    let kind = tree
+        .joint_index
+        .get(joint)
+        .map(|&j| tree.joints[j].kind)
+        .ok_or_else(|| RobotError::UnknownJoint(joint.to_string()))?;
+    let (max, unit) = joint_bound(kind);
+    if within(v, max) {
+        return Ok(());
+    }
+    Err(RobotError::JointValue {
+        arm,
+        joint: joint.to_string(),
+        value: v,
+        bound: bound_text(max, unit),
+    })
+}
+
+/// The arms' tip links reached from the base frame, their nominal values and the locked values
+/// within their joints' physical bounds.
+fn check_joint_values(
+    tree: &UrdfTree,
+    config: &RobotConfig,
+    base: usize,
+) -> Result<(), RobotError> {
+    for side in Side::BOTH {
+        let arm = config.arm(side);
+        let not_reached = || RobotError::TipNotReached {
+            arm: side,
+            tip: arm.tip_link.clone(),
+            base: config.base_frame.clone(),
+        };
+        let tip = tree.link(&arm.tip_link).map_err(|_| not_reached())?;
+        tree.path(base, tip).map_err(|_| not_reached())?;
+        for (name, v) in arm.joints.iter().zip(&arm.nominal) {
+            joint_value(tree, side, name, *v)?;
+        }
+    }
+    for (name, v) in &config.locked_joints {
+        let (max, unit) = joint_bound(tree.joints[tree.joint_index[name]].kind);
+        if !within(*v, max) {
+            return Err(RobotError::BadJoint {
+                joint: name.clone(),
+                message: format!(
+                    "locked value {v:?} is not a number within {}",
+                    bound_text(max, unit)
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Find `robots/<name>/robot.yaml` or accept a path to a robot.yaml (or a directory holding one).
 ///
 /// The robots directory is `$TROCAR_ROBOTS_DIR`, else the project's `robots/` directory.
@@ -261,7 +325,16 @@ fn collision_shapes(
     let mut shapes = Vec::new();
     let mut missing = Vec::new();
     for (li, link) in tree.robot.links.iter().enumerate() {
-        for c in &link.collision {
+        for (ci, c) in link.collision.iter().enumerate() {
+            let bad = |message: String| RobotError::BadShape {
+                link: link.name.clone(),
+                index: ci,
+                message,
+            };
+            check_lengths("origin.xyz", &*c.origin.xyz)
+                .and_then(|()| check_angles("origin.rpy", &*c.origin.rpy))
+                .and_then(|()| check_shape(&c.geometry))
+                .map_err(bad)?;
             let origin = iso_xyz_rpy(*c.origin.xyz, *c.origin.rpy);
             // URDF cylinders and capsules run along z; parry's along y.
             let z_to_y = Isometry3::from_parts(
@@ -316,10 +389,43 @@ fn collision_shapes(
     Ok((shapes, missing))
 }
 
-/// Convex hull of an STL file's vertices, scaled.
+/// `Err` naming the field unless the primitive's dimensions are positive and at most
+/// [`MAX_LENGTH`] (a mesh: its scale factors non-zero and at most [`MAX_MESH_SCALE`]).
+fn check_shape(g: &urdf_rs::Geometry) -> Result<(), String> {
+    let positive = |field: &str, values: &[f64]| match values
+        .iter()
+        .find(|v| !(within(**v, MAX_LENGTH) && **v > 0.0))
+    {
+        None => Ok(()),
+        Some(v) => Err(format!(
+            "{field}: {v:?} is not a positive number up to {MAX_LENGTH} m"
+        )),
+    };
+    match g {
+        urdf_rs::Geometry::Box { size } => positive("box size", &**size),
+        urdf_rs::Geometry::Sphere { radius } => positive("sphere radius", &[*radius]),
+        urdf_rs::Geometry::Cylinder { radius, length } => positive("cylinder radius", &[*radius])
+            .and_then(|()| positive("cylinder length", &[*length])),
+        urdf_rs::Geometry::Capsule { radius, length } => positive("capsule radius", &[*radius])
+            .and_then(|()| positive("capsule length", &[*length])),
+        urdf_rs::Geometry::Mesh { scale, .. } => match scale
+            .iter()
+            .flat_map(|s| s.iter())
+            .find(|v| !(within(**v, MAX_MESH_SCALE) && **v != 0.0))
+        {
+            None => Ok(()),
+            Some(v) => Err(format!(
+                "mesh scale: {v:?} is not a non-zero number within ±{MAX_MESH_SCALE}"
+            )),
+        },
+    }
+}
+
+/// Convex hull of an STL file's vertices, scaled; the file at most [`MAX_MESH_BYTES`], every
+/// scaled vertex within [`MAX_LENGTH`] of the link frame.
 fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
-    let mut f = std::fs::File::open(path).map_err(|e| e.to_string())?;
-    let mesh = stl_io::read_stl(&mut f).map_err(|e| e.to_string())?;
+    let bytes = read_bounded(path, MAX_MESH_BYTES).map_err(|e| e.to_string())?;
+    let mesh = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).map_err(|e| e.to_string())?;
     let pts: Vec<parry3d_f64::math::Vector> = mesh
         .vertices
         .iter()
@@ -331,6 +437,14 @@ fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
             )
         })
         .collect();
+    if let Some(v) = pts
+        .iter()
+        .find(|v| !v.to_array().iter().all(|c| within(*c, MAX_LENGTH)))
+    {
+        return Err(format!(
+            "vertex {v:?} (scaled) is not within ±{MAX_LENGTH} m"
+        ));
+    }
     SharedShape::convex_hull(&pts).ok_or_else(|| "degenerate mesh (no convex hull)".to_string())
 }
 

@@ -1,5 +1,8 @@
 //! URDF parsing (urdf-rs) with the quirks of real files tolerated, and the checked kinematic tree.
 
+use super::limits::{
+    bound_text, check_angles, check_lengths, joint_bound, scan_xml, within, MAX_URDF_BYTES,
+};
 use super::RobotError;
 use crate::geometry::iso_xyz_rpy;
 use nalgebra::{Isometry3, Unit, Vector3};
@@ -37,8 +40,19 @@ pub fn sanitize_urdf(xml: &str) -> String {
     out
 }
 
-/// Parse URDF text into urdf-rs types, tolerating unnamed materials.
+/// Parse URDF text into urdf-rs types, tolerating unnamed materials. The text's size, element
+/// nesting and link and joint counts are bounded first ([`MAX_URDF_BYTES`], [`MAX_XML_DEPTH`],
+/// [`MAX_LINKS`]): the parser recurses per nesting level.
+///
+/// [`MAX_XML_DEPTH`]: super::limits::MAX_XML_DEPTH
+/// [`MAX_LINKS`]: super::limits::MAX_LINKS
 pub fn parse_urdf(xml: &str) -> Result<urdf_rs::Robot, RobotError> {
+    if xml.len() as u64 > MAX_URDF_BYTES {
+        return Err(RobotError::UrdfSyntax(format!(
+            "text larger than {MAX_URDF_BYTES} bytes"
+        )));
+    }
+    scan_xml(xml)?;
     urdf_rs::read_from_string(&sanitize_urdf(xml))
         .map_err(|e| RobotError::UrdfSyntax(e.to_string()))
 }
@@ -74,11 +88,14 @@ pub struct UrdfTree {
     pub joint_index: HashMap<String, usize>,
     /// For each link, the index of its parent joint (None for the root).
     pub parent_joint: Vec<Option<usize>>,
+    /// Every link, each after its parent.
+    order: Vec<usize>,
 }
 
 impl UrdfTree {
     /// Parse and check: every joint references existing links, no link has two parents, no cycles,
-    /// only revolute/continuous/prismatic/fixed joints, finite origins and non-zero axes.
+    /// only revolute/continuous/prismatic/fixed joints, origins and limits within the physical
+    /// bounds of [`super::limits`], lower ≤ upper, and non-zero axes.
     pub fn from_xml(xml: &str) -> Result<Self, RobotError> {
         Self::from_robot(parse_urdf(xml)?)
     }
@@ -124,28 +141,37 @@ impl UrdfTree {
             let xyz = *j.origin.xyz;
             let rpy = *j.origin.rpy;
             let axis = Vector3::from(*j.axis.xyz);
-            let bad = |message: &str| RobotError::BadJoint {
+            let bad = |message: String| RobotError::BadJoint {
                 joint: j.name.clone(),
-                message: message.to_string(),
+                message,
             };
-            if !xyz.iter().chain(rpy.iter()).all(|v| v.is_finite()) {
-                return Err(bad("origin has a non-finite number"));
-            }
-            if kind != JointKind::Fixed
-                && !(axis.norm() > 1e-9 && axis.iter().all(|v| v.is_finite()))
-            {
-                return Err(bad("axis is zero or not finite"));
+            check_lengths("origin.xyz", &xyz)
+                .and_then(|()| check_angles("origin.rpy", &rpy))
+                .map_err(bad)?;
+            let norm = axis.norm();
+            if kind != JointKind::Fixed && !(norm.is_finite() && norm > 1e-9) {
+                return Err(bad(format!(
+                    "axis: {:?} is zero or not finite",
+                    *j.axis.xyz
+                )));
             }
             let (lower, upper) = match j.joint_type {
                 urdf_rs::JointType::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
                 _ => (j.limit.lower, j.limit.upper),
             };
-            if kind != JointKind::Fixed
-                && !(lower.is_finite() && upper.is_finite() && lower <= upper)
-            {
-                return Err(bad(&format!(
-                    "limits [{lower}, {upper}] are not an interval"
-                )));
+            if kind != JointKind::Fixed {
+                let (max, unit) = joint_bound(kind);
+                for (field, v) in [("limit.lower", lower), ("limit.upper", upper)] {
+                    if !within(v, max) {
+                        return Err(bad(format!(
+                            "{field}: {v:?} is not a number within {}",
+                            bound_text(max, unit)
+                        )));
+                    }
+                }
+                if lower > upper {
+                    return Err(bad(format!("limit: lower {lower:?} > upper {upper:?}")));
+                }
             }
             let ji = joints.len();
             if let Some(prev) = parent_joint[child] {
@@ -157,7 +183,7 @@ impl UrdfTree {
             }
             parent_joint[child] = Some(ji);
             if joint_index.insert(j.name.clone(), ji).is_some() {
-                return Err(bad("joint is defined twice"));
+                return Err(bad("joint is defined twice".into()));
             }
             joints.push(TreeJoint {
                 name: j.name.clone(),
@@ -174,27 +200,16 @@ impl UrdfTree {
                 upper,
             });
         }
-        let tree = UrdfTree {
+        let order = parents_first(&link_names, &joints, &parent_joint)?;
+        Ok(UrdfTree {
             robot,
             link_names,
             link_index,
             joints,
             joint_index,
             parent_joint,
-        };
-        // Cycle check: walking up from every link must end at a root within |links| steps.
-        for start in 0..tree.link_names.len() {
-            let mut link = start;
-            let mut steps = 0;
-            while let Some(j) = tree.parent_joint[link] {
-                link = tree.joints[j].parent;
-                steps += 1;
-                if steps > tree.link_names.len() {
-                    return Err(RobotError::Cycle(tree.link_names[start].clone()));
-                }
-            }
-        }
-        Ok(tree)
+            order,
+        })
     }
 
     pub fn link(&self, name: &str) -> Result<usize, RobotError> {
@@ -235,28 +250,53 @@ impl UrdfTree {
     ) -> Vec<Option<Isometry3<f64>>> {
         let mut poses: Vec<Option<Isometry3<f64>>> = vec![None; self.link_names.len()];
         poses[base] = Some(Isometry3::identity());
-        // Resolve lazily by walking up; memoised.
-        for l in 0..self.link_names.len() {
-            self.resolve(l, &value, &mut poses);
+        // Parents first: one pass, no recursion however long the chains.
+        for &l in &self.order {
+            if l == base {
+                continue;
+            }
+            poses[l] = self.parent_joint[l].and_then(|ji| {
+                let j = &self.joints[ji];
+                poses[j.parent].map(|p| p * j.parent_from_joint * j.motion(value(j)))
+            });
         }
         poses
     }
+}
 
-    fn resolve(
-        &self,
-        l: usize,
-        value: &impl Fn(&TreeJoint) -> f64,
-        poses: &mut Vec<Option<Isometry3<f64>>>,
-    ) -> Option<Isometry3<f64>> {
-        if let Some(p) = poses[l] {
-            return Some(p);
+/// Every link, each after its parent, or the cycle: one walk up from each link, stopping at a
+/// link already placed, so each link is visited a bounded number of times (linear in the tree).
+fn parents_first(
+    link_names: &[String],
+    joints: &[TreeJoint],
+    parent_joint: &[Option<usize>],
+) -> Result<Vec<usize>, RobotError> {
+    const NEW: u8 = 0;
+    const ON_WALK: u8 = 1;
+    const PLACED: u8 = 2;
+    let mut state = vec![NEW; link_names.len()];
+    let mut order = Vec::with_capacity(link_names.len());
+    let mut walk = Vec::new();
+    for start in 0..link_names.len() {
+        let mut link = start;
+        while state[link] == NEW {
+            state[link] = ON_WALK;
+            walk.push(link);
+            match parent_joint[link] {
+                Some(j) => link = joints[j].parent,
+                None => break,
+            }
         }
-        let j = &self.joints[self.parent_joint[l]?];
-        let parent = self.resolve(j.parent, value, poses)?;
-        let p = parent * j.parent_from_joint * j.motion(value(j));
-        poses[l] = Some(p);
-        Some(p)
+        // Back at a link of this walk that has a parent: the walk went round.
+        if state[link] == ON_WALK && parent_joint[link].is_some() {
+            return Err(RobotError::Cycle(link_names[link].clone()));
+        }
+        while let Some(l) = walk.pop() {
+            state[l] = PLACED;
+            order.push(l);
+        }
     }
+    Ok(order)
 }
 
 impl TreeJoint {

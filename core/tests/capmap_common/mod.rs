@@ -1,5 +1,5 @@
 //! Shared helpers of the capmap tests: a small inline two-arm robot (no files needed) and the
-//! project's robots when present.
+//! project's robots.
 
 #![allow(dead_code)]
 
@@ -61,13 +61,7 @@ allowed_collisions:
     Robot::from_parts(cfg, &urdf, &|_| None).unwrap()
 }
 
-/// A project robot, or None (the test then skips) when robots/<name> is not there yet.
-pub fn project_robot(name: &str) -> Option<Robot> {
-    match resolve_robot(name) {
-        Ok(p) => Some(Robot::load(&p).unwrap()),
-        Err(_) => {
-            eprintln!("skipped: robots/{name} not present");
-            None
-        }
-    }
+/// A project robot (robots/<name>, part of the repository: a required fixture).
+pub fn project_robot(name: &str) -> Robot {
+    Robot::load(&resolve_robot(name).unwrap()).unwrap()
 }
