@@ -78,9 +78,9 @@ fn exact_is_at_least_as_good_as_the_votes_on_the_exact_objective() {
         assert!(v.feasible(), "{method}: {:?}", v.status);
         let vs = exact_objective(&problem, &small_opts(Method::Exact), &v).unwrap();
         let (a, b): (f64, f64) = (ex.iter().sum(), vs.iter().sum());
-        if v.robots_clear == Some(true) {
-            assert!(a >= b - 1e-9, "{method}: exact {a} < votes {b}");
-        }
+        // Exact searches clear placements only: a vote plan is comparable when clear, and is.
+        assert_eq!(v.robots_clear, Some(true), "{method}");
+        assert!(a >= b - 1e-9, "{method}: exact {a} < votes {b}");
     }
 }
 
