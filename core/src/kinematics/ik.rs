@@ -8,6 +8,8 @@ use nalgebra::{Isometry3, Matrix6xX, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+pub mod family;
+
 /// What the end-effector must reach, in the base frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum IkTarget {

@@ -30,10 +30,16 @@ use super::{ArmModel, RobotModel};
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
-use nalgebra::Isometry3;
+use crate::task::rcm::{RcmOptions, RollFamily};
+use crate::task::tool::Tool;
+use nalgebra::{Isometry3, Translation3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::time::Instant;
+
+pub mod roll;
+use roll::{predicted_free_roll, solve_free_roll, FreeRoll, RollStarts};
 
 /// Budgets and tolerances of the evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,6 +63,11 @@ pub struct EvalOptions {
     pub neighbour_attempts: usize,
     /// Number of neighbour passes (each banks the solutions of the previous ones).
     pub neighbour_passes: usize,
+    /// Solve the tool's free roll as a continuous variable (targets the discrete candidates miss get
+    /// a last pass; the prediction walks every roll bin): needs the tools ([`IkEvaluator::with_tools`]).
+    pub continuous_roll: bool,
+    /// Continuous-roll pass: starts per target still failed.
+    pub roll_attempts: usize,
 }
 
 impl Default for EvalOptions {
@@ -71,6 +82,8 @@ impl Default for EvalOptions {
             neighbour_seeds: 2,
             neighbour_attempts: 12,
             neighbour_passes: 2,
+            continuous_roll: true,
+            roll_attempts: 32,
         }
     }
 }
@@ -234,15 +247,39 @@ pub struct IkEvaluator<S: IkSolver> {
     pub solver: S,
     pub opts: EvalOptions,
     pub seed: u64,
+    /// Tools by the ports' tool keys ([`PortTargets::tool`], the procedure's `tools`): the free roll
+    /// of a port whose tool is missing here is not solved continuously.
+    pub tools: BTreeMap<String, Tool>,
 }
 
 impl IkEvaluator<LmIk> {
+    /// No tools: the discrete candidates only until [`IkEvaluator::with_tools`].
     pub fn new(opts: EvalOptions, seed: u64) -> Self {
         IkEvaluator {
             solver: LmIk::from_eval(&opts),
             opts,
             seed,
+            tools: BTreeMap::new(),
         }
+    }
+}
+
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The tools of the ports (e.g. `procedure.tools.clone()`), for the continuous roll.
+    pub fn with_tools(mut self, tools: BTreeMap<String, Tool>) -> Self {
+        self.tools = tools;
+        self
+    }
+
+    /// The free roll of port `port`'s target `index` when the continuous roll is on and the port's
+    /// tool has one.
+    fn free_roll(&self, port: &PortTargets, index: usize) -> Option<FreeRoll> {
+        if !self.opts.continuous_roll {
+            return None;
+        }
+        let tool = self.tools.get(&port.tool)?;
+        let family = RollFamily::new(tool, &port.targets[index].world_from_tip, &port.rcm)?;
+        Some(FreeRoll::new(family, RcmOptions::default().roll_samples))
     }
 }
 
@@ -472,6 +509,66 @@ impl<S: IkSolver> IkEvaluator<S> {
     }
 }
 
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The continuous-roll pass for a failed target: its φ seeds ordered by the map (most
+    /// configurations first; seeds beyond the reach bound dropped), each with the bin's
+    /// representative and the bank's solutions as arm seeds. (reached, starts spent).
+    #[allow(clippy::too_many_arguments)]
+    fn roll_target(
+        &self,
+        arm: &ArmModel,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        mut free: FreeRoll,
+        bank: &SeedBank,
+        seed: u64,
+        scratch: &mut SolverScratch,
+    ) -> (bool, u64) {
+        let o = &self.opts;
+        let mut keyed: Vec<(u8, roll::RollSeed, Vec<Vec<f64>>)> = Vec::new();
+        for s in &free.seeds {
+            let Some(pose) =
+                roll::base_from_ee_at(arm, &free.family, s.phi, s.branch, shifted, t0_from_ee)
+            else {
+                continue;
+            };
+            let l = arm.lookup(&Frame::from_iso(&pose));
+            let mut seeds: Vec<Vec<f64>> = l
+                .bin
+                .and_then(|b| arm.representative(b))
+                .into_iter()
+                .collect();
+            let from_bin = l.bin.and_then(|b| bank.by_bin.get(&b));
+            let from_voxel = l.compact.and_then(|v| bank.by_voxel.get(&v));
+            for q in from_bin
+                .into_iter()
+                .flatten()
+                .chain(from_voxel.into_iter().flatten())
+            {
+                if seeds.len() > o.neighbour_seeds {
+                    break;
+                }
+                if !seeds.contains(q) {
+                    seeds.push(q.clone());
+                }
+            }
+            keyed.push((l.count, *s, seeds));
+        }
+        keyed.sort_by_key(|k| std::cmp::Reverse(k.0));
+        free.seeds = keyed.iter().map(|k| k.1).collect();
+        let arm_seeds: Vec<Vec<Vec<f64>>> = keyed.into_iter().map(|k| k.2).collect();
+        let starts = RollStarts {
+            arm_seeds: &arm_seeds,
+            attempts: o.roll_attempts,
+            seed,
+        };
+        let ik_opts = LmIk::from_eval(o).opts;
+        let (hit, spent) =
+            solve_free_roll(arm, &free, shifted, t0_from_ee, &starts, &ik_opts, scratch);
+        (hit.is_some(), spent)
+    }
+}
+
 impl<S: IkSolver> Evaluator for IkEvaluator<S> {
     fn evaluate_port(
         &self,
@@ -486,6 +583,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
         let base_from_world = world_from_base.inverse();
         let t0_from_ee = mount.t0_from_ee();
         let shift = table_height - targets.h0;
+        let shifted = base_from_world * Translation3::new(0.0, 0.0, shift);
         let n = port.targets.len().min(self.opts.samples);
         // Pass 1: map seeds and random starts. Keeps which candidate was solved, for the bank.
         let first: Vec<(Hit, bool, u64)> = port.targets[..n]
@@ -503,6 +601,10 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                         target_seed(self.seed, port.port, i),
                         scratch,
                     );
+                    let predicted = predicted
+                        || self
+                            .free_roll(port, i)
+                            .is_some_and(|f| predicted_free_roll(arm, &f, &shifted, &t0_from_ee));
                     let hit = q.map(|q| {
                         // The bin and voxel of the candidate this q reaches.
                         let mut fk = crate::kinematics::ArmScratch::new(&arm.chain);
@@ -561,6 +663,27 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             }
             if new == 0 {
                 break;
+            }
+        }
+        // Last pass: the free roll as a continuous variable.
+        if self.opts.continuous_roll && self.opts.roll_attempts > 0 {
+            let more: Vec<(bool, u64)> = port.targets[..n]
+                .par_iter()
+                .enumerate()
+                .map_init(
+                    || SolverScratch::new(arm),
+                    |scratch, (i, _)| match self.free_roll(port, i) {
+                        Some(free) if !solved[i] => {
+                            let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
+                            self.roll_target(arm, &shifted, &t0_from_ee, free, &bank, seed, scratch)
+                        }
+                        _ => (false, 0),
+                    },
+                )
+                .collect();
+            for (i, (hit, s)) in more.into_iter().enumerate() {
+                spent += s;
+                solved[i] |= hit;
             }
         }
         let reached = solved.iter().filter(|&&x| x).count();

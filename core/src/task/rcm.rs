@@ -30,10 +30,13 @@
 //! }
 //! ```
 
-use super::perpendicular_basis;
 use super::tool::{Tool, ToolKind, Wrist, WRIST_DOF};
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use roll::WristedFamily;
 use std::f64::consts::TAU;
+
+mod roll;
+pub use roll::{PoseRate, RollFamily, RollInterval, SCAN_STEP};
 
 /// How to enumerate the free roll of the wristed tool.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -173,59 +176,14 @@ fn wristed_candidates(
     c: &Vector3<f64>,
     roll_samples: usize,
 ) -> Vec<RcmCandidate> {
-    let r_tip = world_from_tip.rotation.to_rotation_matrix();
-    let x_tip = r_tip * Vector3::x();
-    let p_yaw = world_from_tip.translation.vector - x_tip * w.yaw_to_tip();
-    let to_yaw = p_yaw - c;
-    let dist = to_yaw.norm();
+    let Some(family) = WristedFamily::new(tool, w, world_from_tip, c) else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
-    if dist < DEGENERATE {
-        return out;
-    }
-    let (m1, m2) = perpendicular_basis(&(to_yaw / dist));
     for k in 0..roll_samples {
         let phi = TAU * k as f64 / roll_samples as f64;
-        let y0 = m1 * phi.cos() + m2 * phi.sin();
-        let n = x_tip.cross(&y0);
-        if n.norm() < DEGENERATE {
-            continue;
-        }
-        for sign in [1.0, -1.0] {
-            let z1 = n.normalize() * sign;
-            let u1 = y0.cross(&z1);
-            let p_pitch = p_yaw - u1 * w.pitch_to_yaw;
-            let e = p_pitch - c;
-            let depth = e.norm();
-            if depth < DEGENERATE {
-                continue;
-            }
-            let a = e / depth;
-            let y = (y0 - a * a.dot(&y0)).normalize();
-            let r0 = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[a, y, a.cross(&y)]));
-            let u_t0 = r0.inverse() * u1;
-            let q_pitch = (-u_t0.z).atan2(u_t0.x);
-            let r1 = r0 * Rotation3::from_axis_angle(&Vector3::y_axis(), q_pitch);
-            let v = r1.inverse() * x_tip;
-            let q_yaw = v.y.atan2(v.x);
-            let rest =
-                (r1 * Rotation3::from_axis_angle(&Vector3::z_axis(), q_yaw)).inverse() * r_tip;
-            let q_roll = rest[(2, 1)].atan2(rest[(1, 1)]);
-            let Some(q) = into_limits(w, [q_pitch, q_yaw, q_roll]) else {
-                continue;
-            };
-            let world_from_t0 = Isometry3::from_parts(
-                Translation3::from(p_pitch - a * tool.shaft_length),
-                UnitQuaternion::from_rotation_matrix(&r0),
-            );
-            if let Some((insertion, rcm_error)) = rcm_compliant(tool, &world_from_t0, c) {
-                out.push(RcmCandidate {
-                    world_from_t0,
-                    joints: q.to_vec(),
-                    insertion,
-                    rcm_error,
-                    roll: Some(phi),
-                });
-            }
+        for branch in 0..2 {
+            out.extend(family.candidate_at(phi, branch));
         }
     }
     out

@@ -1,0 +1,236 @@
+//! The continuous free roll in the evaluation: a tip target is reached when some roll φ of the tool
+//! base about the shaft (on some branch of the RCM closed form), with the tool's joints it implies
+//! within their limits and the insertion within range, has a self-collision-free arm IK solution.
+//!
+//! | item | what |
+//! |---|---|
+//! | [`FreeRoll`] | a target's [`RollFamily`] with its feasible φ intervals per branch and the φ seeds |
+//! | [`ArmRollFamily`] | ᴮT_E(φ) = ᴮT_W · ᵂT_t0(φ, branch) · ᵗ⁰T_E with its rate: the family the LM solves |
+//! | [`solve_free_roll`] | LM over (q, φ) from map, bank and random starts, each φ kept in its seed's interval |
+//! | [`predicted_free_roll`] | the map's prediction over every roll bin the feasible φ cross |
+
+use super::SolverScratch;
+use crate::kinematics::ik::family::{ik_family_start, PoseFamily};
+use crate::kinematics::{fk_all, Frame, IkOptions};
+use crate::placement::ArmModel;
+use crate::task::rcm::{RcmCandidate, RollFamily, RollInterval};
+use nalgebra::{Isometry3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use std::f64::consts::TAU;
+
+/// A seed of the roll: φ on a branch, and the feasible interval it stays in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RollSeed {
+    pub phi: f64,
+    pub branch: usize,
+    pub interval: RollInterval,
+}
+
+/// A target's roll family, its feasible intervals (per branch) and the φ seeds: the `roll_samples`
+/// sampled rolls 2πk/K that are feasible, then the middle of every interval holding none of them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FreeRoll {
+    pub family: RollFamily,
+    pub intervals: Vec<Vec<RollInterval>>,
+    pub seeds: Vec<RollSeed>,
+}
+
+impl FreeRoll {
+    pub fn new(family: RollFamily, roll_samples: usize) -> FreeRoll {
+        let intervals: Vec<Vec<RollInterval>> = (0..family.branches())
+            .map(|b| family.intervals(b))
+            .collect();
+        let mut seeds = Vec::new();
+        let k_max = roll_samples.max(1);
+        for (branch, list) in intervals.iter().enumerate() {
+            let mut used = vec![false; list.len()];
+            for k in 0..k_max {
+                let phi = TAU * k as f64 / k_max as f64;
+                let found = list
+                    .iter()
+                    .position(|i| i.contains(phi) || i.contains(phi + TAU));
+                if let Some(j) = found {
+                    used[j] = true;
+                    seeds.push(RollSeed {
+                        phi: if list[j].contains(phi) {
+                            phi
+                        } else {
+                            phi + TAU
+                        },
+                        branch,
+                        interval: list[j],
+                    });
+                }
+            }
+            for (j, i) in list.iter().enumerate() {
+                if !used[j] && !i.is_full() {
+                    let phi = 0.5 * (i.lo + i.hi);
+                    seeds.push(RollSeed {
+                        phi,
+                        branch,
+                        interval: *i,
+                    });
+                }
+            }
+        }
+        FreeRoll {
+            family,
+            intervals,
+            seeds,
+        }
+    }
+}
+
+/// ᴮT_E(φ) of one branch: `base_from_world` (with any table shift folded in) · ᵂT_t0(φ) · `t0_from_ee`.
+#[derive(Debug, Clone, Copy)]
+pub struct ArmRollFamily<'a> {
+    pub family: &'a RollFamily,
+    pub branch: usize,
+    pub base_from_world: Isometry3<f64>,
+    pub t0_from_ee: Isometry3<f64>,
+}
+
+impl PoseFamily for ArmRollFamily<'_> {
+    fn pose_and_rate(&self, phi: f64) -> Option<(Isometry3<f64>, Vector3<f64>, Vector3<f64>)> {
+        let (world_from_t0, rate) = self.family.rate_at(phi, self.branch)?;
+        let world_from_ee = world_from_t0 * self.t0_from_ee;
+        let lever = world_from_ee.translation.vector - world_from_t0.translation.vector;
+        let v_world = rate.linear + rate.angular.cross(&lever);
+        let r = self.base_from_world.rotation;
+        Some((
+            self.base_from_world * world_from_ee,
+            r * v_world,
+            r * rate.angular,
+        ))
+    }
+}
+
+/// A reached target: arm joints, the roll and branch, and the tool candidate there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RollSolution {
+    pub q: Vec<f64>,
+    pub phi: f64,
+    pub branch: usize,
+    pub candidate: RcmCandidate,
+}
+
+/// Where the search starts: arm seeds per φ seed (e.g. map representatives), then random arms.
+pub struct RollStarts<'a> {
+    /// For each of `FreeRoll::seeds`, arm configurations to start from.
+    pub arm_seeds: &'a [Vec<Vec<f64>>],
+    /// Starts in all (seeded first, then random arms cycling over the φ seeds).
+    pub attempts: usize,
+    pub seed: u64,
+}
+
+/// Arm IK over the free roll (module docs): the first start that converges to a self-collision-free
+/// q at a φ whose candidate exists. Deterministic for `starts.seed`.
+pub fn solve_free_roll(
+    arm: &ArmModel,
+    free: &FreeRoll,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+    starts: &RollStarts,
+    opts: &IkOptions,
+    scratch: &mut SolverScratch,
+) -> (Option<RollSolution>, u64) {
+    let chain = &arm.chain;
+    let mut spent = 0u64;
+    if free.seeds.is_empty() {
+        return (None, spent);
+    }
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(starts.seed);
+    let mut q0 = vec![0.0; chain.dof()];
+    let seeded = free.seeds.iter().enumerate().flat_map(|(i, s)| {
+        starts
+            .arm_seeds
+            .get(i)
+            .into_iter()
+            .flatten()
+            .map(move |q| (s, Some(q)))
+    });
+    let random = (0..).map(|k| (&free.seeds[k % free.seeds.len()], None));
+    for (s, q) in seeded.chain(random) {
+        if spent >= starts.attempts as u64 {
+            break;
+        }
+        spent += 1;
+        match q {
+            Some(q) => q0.copy_from_slice(q),
+            None => {
+                for (i, v) in q0.iter_mut().enumerate() {
+                    *v = rng.random_range(chain.lower[i]..=chain.upper[i]);
+                }
+            }
+        }
+        let target = ArmRollFamily {
+            family: &free.family,
+            branch: s.branch,
+            base_from_world: *base_from_world,
+            t0_from_ee: *t0_from_ee,
+        };
+        let range = (s.interval.lo, s.interval.hi);
+        let Some(sol) = ik_family_start(chain, &mut scratch.ik, &target, range, &q0, s.phi, opts)
+        else {
+            continue;
+        };
+        // The limits exactly at the φ found (the interval may hide a gap narrower than its scan).
+        let Some(candidate) = free.family.candidate_at(sol.phi, s.branch) else {
+            continue;
+        };
+        fk_all(chain, &mut scratch.fk, &sol.q);
+        if arm.collision.check(&scratch.fk, &mut scratch.cs) {
+            continue;
+        }
+        let solution = RollSolution {
+            q: sol.q,
+            phi: sol.phi,
+            branch: s.branch,
+            candidate,
+        };
+        return (Some(solution), spent);
+    }
+    (None, spent)
+}
+
+/// ᴮT_E of the candidate at φ, or None where the tool's limits fail or E is beyond the arm's reach.
+pub fn base_from_ee_at(
+    arm: &ArmModel,
+    family: &RollFamily,
+    phi: f64,
+    branch: usize,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+) -> Option<Isometry3<f64>> {
+    let c = family.candidate_at(phi, branch)?;
+    let pose = base_from_world * c.world_from_t0 * t0_from_ee;
+    let reach = arm.reach_bound() + 1e-3;
+    ((pose.translation.vector - arm.chain.shoulder()).norm() <= reach).then_some(pose)
+}
+
+/// Whether some feasible roll puts E in a reachable map bin: every feasible interval is walked at a
+/// quarter of the map's roll-bin width (and its ends), each φ checked against the tool's limits.
+pub fn predicted_free_roll(
+    arm: &ArmModel,
+    free: &FreeRoll,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+) -> bool {
+    let step = TAU / arm.map.grid().params.rolls as f64 / 4.0;
+    free.intervals.iter().enumerate().any(|(branch, list)| {
+        list.iter().any(|i| {
+            let (lo, hi) = if i.is_full() {
+                (0.0, TAU)
+            } else {
+                (i.lo, i.hi)
+            };
+            let steps = ((hi - lo) / step).ceil().max(1.0) as usize;
+            (0..=steps).any(|k| {
+                let phi = (lo + step * k as f64).min(hi);
+                base_from_ee_at(arm, &free.family, phi, branch, base_from_world, t0_from_ee)
+                    .is_some_and(|pose| arm.lookup(&Frame::from_iso(&pose)).count > 0)
+            })
+        })
+    })
+}
