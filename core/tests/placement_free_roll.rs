@@ -310,3 +310,69 @@ fn continuous_solve_never_accepts_a_roll_outside_the_wrist_limits() {
         "{bounded} bounded intervals, {solved} solved"
     );
 }
+
+/// The evaluation on a planned cholecystectomy (small G1 map): with the continuous roll every port
+/// reaches and predicts at least what the discrete candidates do, deterministically; without the
+/// tools it is the discrete evaluation.
+#[test]
+fn evaluation_with_the_continuous_roll_contains_the_discrete_one() {
+    use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+    use trocar::placement::method::{plan, Method, PlanOptions, Problem};
+    use trocar::task::procedure::Procedure;
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let n = std::env::var("TROCAR_FREE_ROLL_SAMPLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(120);
+    // The placement is planned on its own small sample, so it does not change with n.
+    let planned_on = placement_common::targets(&p, 40, 5);
+    let problem = Problem::new(&p, vec![&m, &m], &planned_on).unwrap();
+    let mut o = PlanOptions {
+        method: Method::BaseMount,
+        vote_targets: 20,
+        ..PlanOptions::default()
+    };
+    (o.grid.step, o.grid.yaw_step_deg, o.mounts.step_deg) = (0.1, 30.0, 30.0);
+    let placement = plan(&problem, &o).unwrap();
+    assert!(placement.feasible(), "{:?}", placement.status);
+    let t = placement_common::targets(&p, n, 6);
+    let roll_attempts = std::env::var("TROCAR_FREE_ROLL_ATTEMPTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(EvalOptions::default().roll_attempts);
+    let opts = |continuous_roll| EvalOptions {
+        samples: n,
+        continuous_roll,
+        roll_attempts,
+        ..EvalOptions::default()
+    };
+    let on = IkEvaluator::new(opts(true), 3).with_tools(p.tools.clone());
+    let off = IkEvaluator::new(opts(false), 3).with_tools(p.tools.clone());
+    let no_tools = IkEvaluator::new(opts(true), 3);
+    for port in &t.ports {
+        let h = &placement.humanoids[port.humanoid];
+        let eval = |ev: &IkEvaluator<_>| {
+            ev.evaluate_port(
+                m.arm(port.arm),
+                &h.base.world_from_base(),
+                &h.mounts[port.arm.index()],
+                port,
+                &t,
+                placement.table_height,
+            )
+        };
+        let (a, b, c) = (eval(&off), eval(&on), eval(&no_tools));
+        eprintln!(
+            "port {} ({}): discrete reach {}/{} predicted {:.3} {:.3} s; continuous reach {}/{} predicted {:.3} {:.3} s",
+            port.port, port.tool, a.reached, a.samples, a.predicted, a.seconds, b.reached, b.samples, b.predicted, b.seconds
+        );
+        assert!(
+            b.reached >= a.reached && b.predicted >= a.predicted,
+            "port {}",
+            port.port
+        );
+        assert_eq!((c.reached, c.predicted), (a.reached, a.predicted));
+        assert_eq!(eval(&on).reached, b.reached, "deterministic");
+    }
+}

@@ -271,15 +271,24 @@ impl<S: IkSolver> IkEvaluator<S> {
         self
     }
 
-    /// The free roll of port `port`'s target `index` when the continuous roll is on and the port's
-    /// tool has one.
-    fn free_roll(&self, port: &PortTargets, index: usize) -> Option<FreeRoll> {
+    /// The free roll of port `port`'s target `index` when the continuous roll is on, the port's
+    /// tool has one and E may come within reach ([`roll::may_reach`]; `shifted` = ᴮT_W at the table
+    /// height).
+    fn free_roll(
+        &self,
+        arm: &ArmModel,
+        port: &PortTargets,
+        index: usize,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+    ) -> Option<FreeRoll> {
         if !self.opts.continuous_roll {
             return None;
         }
         let tool = self.tools.get(&port.tool)?;
         let family = RollFamily::new(tool, &port.targets[index].world_from_tip, &port.rcm)?;
-        Some(FreeRoll::new(family, RcmOptions::default().roll_samples))
+        roll::may_reach(arm, &family, shifted, t0_from_ee)
+            .then(|| FreeRoll::new(family, RcmOptions::default().roll_samples))
     }
 }
 
@@ -569,6 +578,45 @@ impl<S: IkSolver> IkEvaluator<S> {
     }
 }
 
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches); starts spent.
+    fn roll_pass(
+        &self,
+        arm: &ArmModel,
+        port: &PortTargets,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        bank: &SeedBank,
+        solved: &mut [bool],
+    ) -> u64 {
+        if !self.opts.continuous_roll || self.opts.roll_attempts == 0 {
+            return 0;
+        }
+        let more: Vec<(bool, u64)> = solved
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || SolverScratch::new(arm),
+                |scratch, (i, &done)| {
+                    let free = (!done)
+                        .then(|| self.free_roll(arm, port, i, shifted, t0_from_ee))
+                        .flatten();
+                    free.map_or((false, 0), |free| {
+                        let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
+                        self.roll_target(arm, shifted, t0_from_ee, free, bank, seed, scratch)
+                    })
+                },
+            )
+            .collect();
+        let mut spent = 0;
+        for (i, (hit, s)) in more.into_iter().enumerate() {
+            spent += s;
+            solved[i] |= hit;
+        }
+        spent
+    }
+}
+
 impl<S: IkSolver> Evaluator for IkEvaluator<S> {
     fn evaluate_port(
         &self,
@@ -603,7 +651,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                     );
                     let predicted = predicted
                         || self
-                            .free_roll(port, i)
+                            .free_roll(arm, port, i, &shifted, &t0_from_ee)
                             .is_some_and(|f| predicted_free_roll(arm, &f, &shifted, &t0_from_ee));
                     let hit = q.map(|q| {
                         // The bin and voxel of the candidate this q reaches.
@@ -666,26 +714,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             }
         }
         // Last pass: the free roll as a continuous variable.
-        if self.opts.continuous_roll && self.opts.roll_attempts > 0 {
-            let more: Vec<(bool, u64)> = port.targets[..n]
-                .par_iter()
-                .enumerate()
-                .map_init(
-                    || SolverScratch::new(arm),
-                    |scratch, (i, _)| match self.free_roll(port, i) {
-                        Some(free) if !solved[i] => {
-                            let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
-                            self.roll_target(arm, &shifted, &t0_from_ee, free, &bank, seed, scratch)
-                        }
-                        _ => (false, 0),
-                    },
-                )
-                .collect();
-            for (i, (hit, s)) in more.into_iter().enumerate() {
-                spent += s;
-                solved[i] |= hit;
-            }
-        }
+        spent += self.roll_pass(arm, port, &shifted, &t0_from_ee, &bank, &mut solved);
         let reached = solved.iter().filter(|&&x| x).count();
         let predicted = first.iter().filter(|r| r.1).count();
         PortReach {

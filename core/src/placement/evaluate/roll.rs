@@ -8,6 +8,7 @@
 //! | [`ArmRollFamily`] | ᴮT_E(φ) = ᴮT_W · ᵂT_t0(φ, branch) · ᵗ⁰T_E with its rate: the family the LM solves |
 //! | [`solve_free_roll`] | LM over (q, φ) from map, bank and random starts, each φ kept in its seed's interval |
 //! | [`predicted_free_roll`] | the map's prediction over every roll bin the feasible φ cross |
+//! | [`may_reach`] | a cheap gate: whether E comes within the reach bound at any roll |
 
 use super::SolverScratch;
 use crate::kinematics::ik::family::{ik_family_start, PoseFamily};
@@ -203,10 +204,38 @@ pub fn base_from_ee_at(
     base_from_world: &Isometry3<f64>,
     t0_from_ee: &Isometry3<f64>,
 ) -> Option<Isometry3<f64>> {
-    let c = family.candidate_at(phi, branch)?;
-    let pose = base_from_world * c.world_from_t0 * t0_from_ee;
+    let pose = base_from_world * family.pose_at(phi, branch)? * t0_from_ee;
     let reach = arm.reach_bound() + 1e-3;
     ((pose.translation.vector - arm.chain.shoulder()).norm() <= reach).then_some(pose)
+}
+
+/// Whether E may come within the arm's reach bound at some roll (limits ignored): E at 24 rolls per
+/// branch, each with a margin of its speed by φ times the spacing of the rolls. A cheap gate before
+/// the feasible intervals are scanned.
+pub fn may_reach(
+    arm: &ArmModel,
+    family: &RollFamily,
+    base_from_world: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+) -> bool {
+    const ROLLS: usize = 24;
+    let spacing = TAU / ROLLS as f64;
+    let reach = arm.reach_bound() + 1e-3;
+    let shoulder = arm.chain.shoulder();
+    (0..family.branches()).any(|branch| {
+        let f = ArmRollFamily {
+            family,
+            branch,
+            base_from_world: *base_from_world,
+            t0_from_ee: *t0_from_ee,
+        };
+        (0..ROLLS).any(|k| {
+            f.pose_and_rate(spacing * k as f64)
+                .is_some_and(|(pose, v, _)| {
+                    (pose.translation.vector - shoulder).norm() <= reach + v.norm() * spacing
+                })
+        })
+    })
 }
 
 /// Whether some feasible roll puts E in a reachable map bin: every feasible interval is walked at a

@@ -139,12 +139,20 @@ impl RollFamily {
         }
     }
 
+    /// ᵂT_t0 of [`Self::candidate_at`] alone (no allocation).
+    pub fn pose_at(&self, phi: f64, branch: usize) -> Option<Isometry3<f64>> {
+        match &self.kind {
+            Kind::Scope { .. } => self.candidate_at(phi, branch).map(|c| c.world_from_t0),
+            Kind::Wristed(f) => f.pose_at(phi, branch),
+        }
+    }
+
     /// Whether φ on `branch` gives a candidate.
     pub fn feasible(&self, phi: f64, branch: usize) -> bool {
         match &self.kind {
             // Rolling about the shaft changes neither the insertion nor g_rcm.
             Kind::Scope { .. } => true,
-            Kind::Wristed(f) => f.candidate_at(phi, branch).is_some(),
+            Kind::Wristed(f) => f.feasible(phi, branch),
         }
     }
 
@@ -354,6 +362,20 @@ impl WristedFamily {
     /// The candidate of the closed form at φ with the yaw-axis sign of `branch` (0: +, 1: −).
     pub(super) fn candidate_at(&self, phi: f64, branch: usize) -> Option<RcmCandidate> {
         let g = self.geometry(phi, branch)?;
+        let q = self.joints(&g)?;
+        let world_from_t0 = self.pose(&g);
+        let (insertion, rcm_error) = self.ranges.compliant(&world_from_t0, &self.rcm)?;
+        Some(RcmCandidate {
+            world_from_t0,
+            joints: q.to_vec(),
+            insertion,
+            rcm_error,
+            roll: Some(phi),
+        })
+    }
+
+    /// The wrist joints of the closed form, moved by whole turns into the limits (None if impossible).
+    fn joints(&self, g: &Geometry) -> Option<[f64; 3]> {
         let r0 = g.r0;
         let u_t0 = r0.inverse() * g.u1;
         let q_pitch = (-u_t0.z).atan2(u_t0.x);
@@ -363,19 +385,34 @@ impl WristedFamily {
         let rest =
             (r1 * Rotation3::from_axis_angle(&Vector3::z_axis(), q_yaw)).inverse() * self.r_tip;
         let q_roll = rest[(2, 1)].atan2(rest[(1, 1)]);
-        let q = into_limits(&self.wrist, [q_pitch, q_yaw, q_roll])?;
-        let world_from_t0 = Isometry3::from_parts(
+        into_limits(&self.wrist, [q_pitch, q_yaw, q_roll])
+    }
+
+    /// [`Self::candidate_at`] is Some, without building it (no allocation): the wrist joints within
+    /// the limits and the insertion s = L − |p_pitch − p_rcm| in range (t0 lies on the line through
+    /// the RCM along the shaft, so g_rcm vanishes up to rounding).
+    pub(super) fn feasible(&self, phi: f64, branch: usize) -> bool {
+        self.feasible_geometry(phi, branch).is_some()
+    }
+
+    fn feasible_geometry(&self, phi: f64, branch: usize) -> Option<Geometry> {
+        let g = self.geometry(phi, branch)?;
+        let s = self.ranges.shaft_length - g.depth;
+        let [s0, s1] = self.ranges.insertion_range;
+        (s >= s0 && s <= s1 && self.joints(&g).is_some()).then_some(g)
+    }
+
+    /// ᵂT_t0 where [`Self::feasible`].
+    fn pose_at(&self, phi: f64, branch: usize) -> Option<Isometry3<f64>> {
+        Some(self.pose(&self.feasible_geometry(phi, branch)?))
+    }
+
+    /// ᵂT_t0 of the closed form: t0 on the shaft, L before the pitch axis.
+    fn pose(&self, g: &Geometry) -> Isometry3<f64> {
+        Isometry3::from_parts(
             Translation3::from(g.p_pitch - g.a * self.ranges.shaft_length),
-            UnitQuaternion::from_rotation_matrix(&r0),
-        );
-        let (insertion, rcm_error) = self.ranges.compliant(&world_from_t0, &self.rcm)?;
-        Some(RcmCandidate {
-            world_from_t0,
-            joints: q.to_vec(),
-            insertion,
-            rcm_error,
-            roll: Some(phi),
-        })
+            UnitQuaternion::from_rotation_matrix(&g.r0),
+        )
     }
 
     /// ᵂT_t0 and its derivative by φ, by the chain rule through the closed form.
@@ -401,10 +438,6 @@ impl WristedFamily {
         // ω from the rates of an orthonormal frame's columns: ω = ½ Σ cᵢ × ċᵢ.
         let angular = 0.5 * (g.a.cross(&da) + y.cross(&dy) + z.cross(&dz));
         let linear = dp_pitch - da * self.ranges.shaft_length;
-        let t = Isometry3::from_parts(
-            Translation3::from(g.p_pitch - g.a * self.ranges.shaft_length),
-            UnitQuaternion::from_rotation_matrix(&g.r0),
-        );
-        Some((t, PoseRate { linear, angular }))
+        Some((self.pose(&g), PoseRate { linear, angular }))
     }
 }
