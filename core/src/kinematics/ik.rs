@@ -1,5 +1,6 @@
 //! Numeric inverse kinematics: Levenberg–Marquardt on the weighted pose error with joint-limit
 //! clamping and seeded random restarts. Returns the distinct solutions found; none is an outcome.
+//! [`family`]: the same LM with one free parameter of the target (E reaches some pose of a family).
 
 use super::chain::ArmChain;
 use super::fk::{fk_all, ArmScratch};

@@ -15,13 +15,30 @@
 //!    `neighbour_seeds` per candidate, `neighbour_attempts` starts per target) — neighbours'
 //!    solutions are much better seeds than a coarse map's representatives.
 //!
+//! 4. with `continuous_roll` (default on) and the ports' tools given ([`IkEvaluator::with_tools`]):
+//!    a last pass over the targets still failed, in which the tool's free roll about the shaft is a
+//!    continuous unknown ([`roll`]): LM over the arm joints and φ on each branch of the RCM closed
+//!    form, φ kept in the feasible interval (wrist limits, insertion) of its seed — the sampled rolls,
+//!    and the middle of every interval holding none —, `roll_attempts` starts per target (the map's
+//!    representative and the bank's solutions at the seed's bin first, then random arms).
+//!
 //! Reached targets cost a few LM iterations; failures cost the budget, whose starts stop early when
 //! LM stalls. Converged means position error ≤ `position_tolerance` and orientation error ≤
 //! `angle_tolerance_deg` (defaults 1 mm, 1°). Targets run on rayon's threads; every random draw
-//! derives from the seed and the target index, so the result is deterministic.
+//! derives from the seed and the target index, so the result is deterministic. Passes 1–3 do not
+//! depend on `continuous_roll`, so the reach with it contains the reach without it.
 //!
 //! The map also gives the **predicted** reach: the fraction of targets with a candidate in a
-//! reachable bin.
+//! reachable bin; with the continuous roll, also the targets some feasible roll of which puts E in a
+//! reachable bin (every roll bin the feasible φ cross, [`roll::predicted_free_roll`]).
+//!
+//! | item | what |
+//! |---|---|
+//! | [`EvalOptions`] | budgets, tolerances, `continuous_roll` |
+//! | [`IkSolver`], [`LmIk`] | the IK seam and its LM implementation with the self-collision filter |
+//! | [`IkEvaluator`] | the evaluator of these docs ([`Evaluator`]), tools for the continuous roll |
+//! | [`roll`] | the continuous free roll: families in the arm's frame, the solve, the prediction |
+//! | [`fresh_reach`] | an independent, map-free check of a reach rate (discrete candidates) |
 
 use super::method::Placement;
 use super::mount::Mount;
@@ -83,7 +100,7 @@ impl Default for EvalOptions {
             neighbour_attempts: 12,
             neighbour_passes: 2,
             continuous_roll: true,
-            roll_attempts: 32,
+            roll_attempts: 16,
         }
     }
 }
@@ -434,6 +451,9 @@ impl<S: IkSolver> IkEvaluator<S> {
     }
 }
 
+/// A target's free roll once computed (the inner None: it has none, or E stays beyond reach).
+type Known = Option<Option<FreeRoll>>;
+
 /// A solved target: the map bin and voxel of the candidate it reached, and the configuration.
 type Hit = Option<(Option<crate::capmap::Bin>, Option<usize>, Vec<f64>)>;
 
@@ -579,7 +599,9 @@ impl<S: IkSolver> IkEvaluator<S> {
 }
 
 impl<S: IkSolver> IkEvaluator<S> {
-    /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches); starts spent.
+    /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches), with the
+    /// free rolls `known` from the prediction; starts spent.
+    #[allow(clippy::too_many_arguments)]
     fn roll_pass(
         &self,
         arm: &ArmModel,
@@ -588,18 +610,24 @@ impl<S: IkSolver> IkEvaluator<S> {
         t0_from_ee: &Isometry3<f64>,
         bank: &SeedBank,
         solved: &mut [bool],
+        known: &mut [Known],
     ) -> u64 {
         if !self.opts.continuous_roll || self.opts.roll_attempts == 0 {
             return 0;
         }
         let more: Vec<(bool, u64)> = solved
             .par_iter()
+            .zip(known.par_iter_mut())
             .enumerate()
             .map_init(
                 || SolverScratch::new(arm),
-                |scratch, (i, &done)| {
+                |scratch, (i, (&done, known))| {
                     let free = (!done)
-                        .then(|| self.free_roll(arm, port, i, shifted, t0_from_ee))
+                        .then(|| {
+                            known.take().unwrap_or_else(|| {
+                                self.free_roll(arm, port, i, shifted, t0_from_ee)
+                            })
+                        })
                         .flatten();
                     free.map_or((false, 0), |free| {
                         let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
@@ -634,7 +662,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
         let shifted = base_from_world * Translation3::new(0.0, 0.0, shift);
         let n = port.targets.len().min(self.opts.samples);
         // Pass 1: map seeds and random starts. Keeps which candidate was solved, for the bank.
-        let first: Vec<(Hit, bool, u64)> = port.targets[..n]
+        let first: Vec<(Hit, bool, u64, Known)> = port.targets[..n]
             .par_iter()
             .enumerate()
             .map_init(
@@ -649,10 +677,16 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                         target_seed(self.seed, port.port, i),
                         scratch,
                     );
-                    let predicted = predicted
-                        || self
-                            .free_roll(arm, port, i, &shifted, &t0_from_ee)
-                            .is_some_and(|f| predicted_free_roll(arm, &f, &shifted, &t0_from_ee));
+                    // The free roll, when the prediction needs it, is kept for the last pass.
+                    let mut known = None;
+                    let predicted = predicted || {
+                        let free = self.free_roll(arm, port, i, &shifted, &t0_from_ee);
+                        let p = free
+                            .as_ref()
+                            .is_some_and(|f| predicted_free_roll(arm, f, &shifted, &t0_from_ee));
+                        known = Some(free);
+                        p
+                    };
                     let hit = q.map(|q| {
                         // The bin and voxel of the candidate this q reaches.
                         let mut fk = crate::kinematics::ArmScratch::new(&arm.chain);
@@ -660,10 +694,12 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                         let l = arm.lookup(&f);
                         (l.bin, l.compact, q)
                     });
-                    (hit, predicted, spent)
+                    (hit, predicted, spent, known)
                 },
             )
             .collect();
+        let (first, mut known): (Vec<(Hit, bool, u64)>, Vec<Known>) =
+            first.into_iter().map(|(h, p, s, k)| ((h, p, s), k)).unzip();
         let mut bank = SeedBank::default();
         for (hit, _, _) in &first {
             if let Some((b, v, q)) = hit {
@@ -714,7 +750,15 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             }
         }
         // Last pass: the free roll as a continuous variable.
-        spent += self.roll_pass(arm, port, &shifted, &t0_from_ee, &bank, &mut solved);
+        spent += self.roll_pass(
+            arm,
+            port,
+            &shifted,
+            &t0_from_ee,
+            &bank,
+            &mut solved,
+            &mut known,
+        );
         let reached = solved.iter().filter(|&&x| x).count();
         let predicted = first.iter().filter(|r| r.1).count();
         PortReach {

@@ -5,7 +5,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`tool`] | endoscope (passive) and wristed instrument (pitch–yaw–roll wrist): models, YAML, FK ᵗ⁰T_tip |
-//! | [`rcm`] | RCM inversion: tool-tip target → RCM-compliant tool-base poses (eq. G_T0_star) |
+//! | [`rcm`] | RCM inversion: tool-tip target → RCM-compliant tool-base poses (eq. G_T0_star), sampled or as a continuous family in the free roll |
 //! | [`cone`] | cone task space: volume (reference formula), uniform sampling, uniformity χ² |
 //! | [`targets`] | tool-tip target sampling per tool and the candidates-per-target statistics |
 //! | [`table`] | operating table (height, tilt) and the patient as simple solids |

@@ -14,6 +14,18 @@
 //! q_pitch, q_yaw, q_roll follow from the rotations. Both signs are tried; limits and the insertion range
 //! filter. φ = 2πk/K, k = 0..K−1, measured from [`super::perpendicular_basis`] of `d`.
 //!
+//! **The free roll as a continuous variable**: [`RollFamily`] is the closed form at any φ on either
+//! branch ([`RollFamily::candidate_at`]; the sampled candidates above are its values at φ = 2πk/K),
+//! with its analytic rate dᵂT_t0/dφ ([`RollFamily::rate_at`]) and the intervals of φ where the limits
+//! hold ([`RollFamily::intervals`]). A roll-free scope's family is ᵂT_t0(0)·Rx(φ) (one branch, every
+//! φ); a scope not declared roll-free has none.
+//!
+//! | item | what |
+//! |---|---|
+//! | [`rcm_candidates`] | the sampled candidates of a tip target |
+//! | [`RollFamily`] | ᵂT_t0(φ, branch), its rate, its feasible intervals ([`RollInterval`]) |
+//! | [`g_rcm`], [`insertion`], [`rcm_compliant`] | the RCM condition of a tool-base pose |
+//!
 //! ```
 //! use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 //! use trocar::task::{rcm::{rcm_candidates, RcmOptions}, tool::Tool};
@@ -28,6 +40,20 @@
 //!     assert!((back.translation.vector - tip.translation.vector).norm() < 1e-9);
 //!     assert!(cand.rcm_error < 1e-9);
 //! }
+//! // The same poses as a continuous family: every φ of its feasible interval is a candidate.
+//! use trocar::task::rcm::RollFamily;
+//! let family = RollFamily::new(&tool, &tip, &rcm).unwrap();
+//! let phi = 0.123;
+//! let interval = family.interval_containing(phi, 0).unwrap();
+//! assert!(interval.contains(phi));
+//! let cand = family.candidate_at(phi, 0).unwrap();
+//! let back = cand.world_from_t0 * tool.t0_from_tip(&cand.joints).unwrap();
+//! assert!((back.translation.vector - tip.translation.vector).norm() < 1e-9);
+//! // Its rate by φ: a central difference agrees with the analytic one.
+//! let (_, rate) = family.rate_at(phi, 0).unwrap();
+//! let (a, b) = (family.rate_at(phi + 1e-6, 0).unwrap().0, family.rate_at(phi - 1e-6, 0).unwrap().0);
+//! let v = (a.translation.vector - b.translation.vector) / 2e-6;
+//! assert!((v - rate.linear).norm() < 1e-6);
 //! ```
 
 use super::tool::{Tool, ToolKind, Wrist, WRIST_DOF};

@@ -19,9 +19,9 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use std::f64::consts::TAU;
 
 /// Step of the scan for the boundaries of the feasible φ (rad).
-pub const SCAN_STEP: f64 = TAU / 360.0;
+pub const SCAN_STEP: f64 = TAU / 180.0;
 /// Bisection steps refining a boundary after the scan.
-const BISECTIONS: usize = 30;
+const BISECTIONS: usize = 24;
 
 /// A closed interval of the roll φ (rad); `FULL` is the whole circle (unbounded).
 #[derive(Debug, Clone, Copy, PartialEq)]
