@@ -350,6 +350,7 @@ fn evaluation_with_the_continuous_roll_contains_the_discrete_one() {
     let on = IkEvaluator::new(opts(true), 3).with_tools(p.tools.clone());
     let off = IkEvaluator::new(opts(false), 3).with_tools(p.tools.clone());
     let no_tools = IkEvaluator::new(opts(true), 3);
+    let (mut more, mut total) = (0, 0);
     for port in &t.ports {
         let h = &placement.humanoids[port.humanoid];
         let eval = |ev: &IkEvaluator<_>| {
@@ -374,5 +375,8 @@ fn evaluation_with_the_continuous_roll_contains_the_discrete_one() {
         );
         assert_eq!((c.reached, c.predicted), (a.reached, a.predicted));
         assert_eq!(eval(&on).reached, b.reached, "deterministic");
+        (more, total) = (more + b.reached - a.reached, total + b.samples);
     }
+    // The last pass does reach targets the discrete candidates miss.
+    assert!(more > 0, "no target gained over {total}");
 }

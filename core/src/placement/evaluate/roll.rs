@@ -10,14 +10,17 @@
 //! | [`predicted_free_roll`] | the map's prediction over every roll bin the feasible φ cross |
 //! | [`may_reach`] | a cheap gate: whether E comes within the reach bound at any roll |
 
-use super::SolverScratch;
+use super::{target_seed, IkEvaluator, IkSolver, LmIk, SeedBank, SolverScratch};
 use crate::kinematics::ik::family::{ik_family_start, PoseFamily};
 use crate::kinematics::{fk_all, Frame, IkOptions};
+use crate::placement::targets::PortTargets;
 use crate::placement::ArmModel;
+use crate::task::rcm::RcmOptions;
 use crate::task::rcm::{RcmCandidate, RollFamily, RollInterval};
 use nalgebra::{Isometry3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use rayon::prelude::*;
 use std::f64::consts::TAU;
 
 /// A seed of the roll: φ on a branch, and the feasible interval it stays in.
@@ -262,4 +265,132 @@ pub fn predicted_free_roll(
             })
         })
     })
+}
+
+/// A target's free roll once computed (the inner None: it has none, or E stays beyond reach).
+pub(super) type Known = Option<Option<FreeRoll>>;
+
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The free roll of port `port`'s target `index` when the continuous roll is on, the port's
+    /// tool has one and E may come within reach ([`may_reach`]; `shifted` = ᴮT_W at the table
+    /// height).
+    pub(super) fn free_roll(
+        &self,
+        arm: &ArmModel,
+        port: &PortTargets,
+        index: usize,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+    ) -> Option<FreeRoll> {
+        if !self.opts.continuous_roll {
+            return None;
+        }
+        let tool = self.tools.get(&port.tool)?;
+        let family = RollFamily::new(tool, &port.targets[index].world_from_tip, &port.rcm)?;
+        may_reach(arm, &family, shifted, t0_from_ee)
+            .then(|| FreeRoll::new(family, RcmOptions::default().roll_samples))
+    }
+
+    /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches), with the
+    /// free rolls `known` from the prediction; starts spent.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn roll_pass(
+        &self,
+        arm: &ArmModel,
+        port: &PortTargets,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        bank: &SeedBank,
+        solved: &mut [bool],
+        known: &mut [Known],
+    ) -> u64 {
+        if !self.opts.continuous_roll || self.opts.roll_attempts == 0 {
+            return 0;
+        }
+        let more: Vec<(bool, u64)> = solved
+            .par_iter()
+            .zip(known.par_iter_mut())
+            .enumerate()
+            .map_init(
+                || SolverScratch::new(arm),
+                |scratch, (i, (&done, known))| {
+                    let free = (!done)
+                        .then(|| {
+                            known.take().unwrap_or_else(|| {
+                                self.free_roll(arm, port, i, shifted, t0_from_ee)
+                            })
+                        })
+                        .flatten();
+                    free.map_or((false, 0), |free| {
+                        let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
+                        self.roll_target(arm, shifted, t0_from_ee, free, bank, seed, scratch)
+                    })
+                },
+            )
+            .collect();
+        let mut spent = 0;
+        for (i, (hit, s)) in more.into_iter().enumerate() {
+            spent += s;
+            solved[i] |= hit;
+        }
+        spent
+    }
+
+    /// The continuous-roll pass for a failed target: its φ seeds ordered by the map (most
+    /// configurations first; seeds beyond the reach bound dropped), each with the bin's
+    /// representative and the bank's solutions as arm seeds. (reached, starts spent).
+    #[allow(clippy::too_many_arguments)]
+    fn roll_target(
+        &self,
+        arm: &ArmModel,
+        shifted: &Isometry3<f64>,
+        t0_from_ee: &Isometry3<f64>,
+        mut free: FreeRoll,
+        bank: &SeedBank,
+        seed: u64,
+        scratch: &mut SolverScratch,
+    ) -> (bool, u64) {
+        let o = &self.opts;
+        let mut keyed: Vec<(u8, RollSeed, Vec<Vec<f64>>)> = Vec::new();
+        for s in &free.seeds {
+            let Some(pose) =
+                base_from_ee_at(arm, &free.family, s.phi, s.branch, shifted, t0_from_ee)
+            else {
+                continue;
+            };
+            let l = arm.lookup(&Frame::from_iso(&pose));
+            let mut seeds: Vec<Vec<f64>> = l
+                .bin
+                .and_then(|b| arm.representative(b))
+                .into_iter()
+                .collect();
+            let from_bin = l.bin.and_then(|b| bank.by_bin.get(&b));
+            let from_voxel = l.compact.and_then(|v| bank.by_voxel.get(&v));
+            for q in from_bin
+                .into_iter()
+                .flatten()
+                .chain(from_voxel.into_iter().flatten())
+            {
+                if seeds.len() > o.neighbour_seeds {
+                    break;
+                }
+                if !seeds.contains(q) {
+                    seeds.push(q.clone());
+                }
+            }
+            keyed.push((l.count, *s, seeds));
+        }
+        keyed.sort_by_key(|k| std::cmp::Reverse(k.0));
+        free.seeds = keyed.iter().map(|k| k.1).collect();
+        let arm_seeds: Vec<Vec<Vec<f64>>> = keyed.into_iter().map(|k| k.2).collect();
+        let starts = RollStarts {
+            arm_seeds: &arm_seeds,
+            attempts: o.roll_attempts,
+            seed,
+        };
+        let ik_opts = LmIk::from_eval(o).opts;
+        let (hit, spent) =
+            solve_free_roll(arm, &free, shifted, t0_from_ee, &starts, &ik_opts, scratch);
+        (hit.is_some(), spent)
+    }
 }
