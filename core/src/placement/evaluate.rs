@@ -15,13 +15,30 @@
 //!    `neighbour_seeds` per candidate, `neighbour_attempts` starts per target) — neighbours'
 //!    solutions are much better seeds than a coarse map's representatives.
 //!
+//! 4. with `continuous_roll` (default on) and the ports' tools given ([`IkEvaluator::with_tools`]):
+//!    a last pass over the targets still failed, in which the tool's free roll about the shaft is a
+//!    continuous unknown ([`roll`]): LM over the arm joints and φ on each branch of the RCM closed
+//!    form, φ kept in the feasible interval (wrist limits, insertion) of its seed — the sampled rolls,
+//!    and the middle of every interval holding none —, `roll_attempts` starts per target (the map's
+//!    representative and the bank's solutions at the seed's bin first, then random arms).
+//!
 //! Reached targets cost a few LM iterations; failures cost the budget, whose starts stop early when
 //! LM stalls. Converged means position error ≤ `position_tolerance` and orientation error ≤
 //! `angle_tolerance_deg` (defaults 1 mm, 1°). Targets run on rayon's threads; every random draw
-//! derives from the seed and the target index, so the result is deterministic.
+//! derives from the seed and the target index, so the result is deterministic. Passes 1–3 do not
+//! depend on `continuous_roll`, so the reach with it contains the reach without it.
 //!
 //! The map also gives the **predicted** reach: the fraction of targets with a candidate in a
-//! reachable bin.
+//! reachable bin; with the continuous roll, also the targets some feasible roll of which puts E in a
+//! reachable bin (every roll bin the feasible φ cross, [`roll::predicted_free_roll`]).
+//!
+//! | item | what |
+//! |---|---|
+//! | [`EvalOptions`] | budgets, tolerances, `continuous_roll` |
+//! | [`IkSolver`], [`LmIk`] | the IK seam and its LM implementation with the self-collision filter |
+//! | [`IkEvaluator`] | the evaluator of these docs ([`Evaluator`]), tools for the continuous roll |
+//! | [`roll`] | the continuous free roll: families in the arm's frame, the solve, the prediction |
+//! | [`fresh_reach`] | an independent, map-free check of a reach rate (discrete candidates) |
 
 use super::method::Placement;
 use super::mount::Mount;
@@ -30,10 +47,15 @@ use super::{ArmModel, RobotModel};
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
-use nalgebra::Isometry3;
+use crate::task::tool::Tool;
+use nalgebra::{Isometry3, Translation3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::time::Instant;
+
+pub mod roll;
+use roll::{predicted_free_roll, Known};
 
 /// Budgets and tolerances of the evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,6 +79,11 @@ pub struct EvalOptions {
     pub neighbour_attempts: usize,
     /// Number of neighbour passes (each banks the solutions of the previous ones).
     pub neighbour_passes: usize,
+    /// Solve the tool's free roll as a continuous variable (targets the discrete candidates miss get
+    /// a last pass; the prediction walks every roll bin): needs the tools ([`IkEvaluator::with_tools`]).
+    pub continuous_roll: bool,
+    /// Continuous-roll pass: starts per target still failed.
+    pub roll_attempts: usize,
 }
 
 impl Default for EvalOptions {
@@ -71,6 +98,8 @@ impl Default for EvalOptions {
             neighbour_seeds: 2,
             neighbour_attempts: 12,
             neighbour_passes: 2,
+            continuous_roll: true,
+            roll_attempts: 8,
         }
     }
 }
@@ -247,15 +276,28 @@ pub struct IkEvaluator<S: IkSolver> {
     pub solver: S,
     pub opts: EvalOptions,
     pub seed: u64,
+    /// Tools by the ports' tool keys ([`PortTargets::tool`], the procedure's `tools`): the free roll
+    /// of a port whose tool is missing here is not solved continuously.
+    pub tools: BTreeMap<String, Tool>,
 }
 
 impl IkEvaluator<LmIk> {
+    /// No tools: the discrete candidates only until [`IkEvaluator::with_tools`].
     pub fn new(opts: EvalOptions, seed: u64) -> Self {
         IkEvaluator {
             solver: LmIk::from_eval(&opts),
             opts,
             seed,
+            tools: BTreeMap::new(),
         }
+    }
+}
+
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The tools of the ports (e.g. `procedure.tools.clone()`), for the continuous roll.
+    pub fn with_tools(mut self, tools: BTreeMap<String, Tool>) -> Self {
+        self.tools = tools;
+        self
     }
 }
 
@@ -499,9 +541,10 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
         let base_from_world = world_from_base.inverse();
         let t0_from_ee = mount.t0_from_ee();
         let shift = table_height - targets.h0;
+        let shifted = base_from_world * Translation3::new(0.0, 0.0, shift);
         let n = port.targets.len().min(self.opts.samples);
         // Pass 1: map seeds and random starts. Keeps which candidate was solved, for the bank.
-        let first: Vec<(Hit, bool, u64)> = port.targets[..n]
+        let first: Vec<(Hit, bool, u64, Known)> = port.targets[..n]
             .par_iter()
             .enumerate()
             .map_init(
@@ -516,6 +559,16 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                         target_seed(self.seed, port.port, i),
                         scratch,
                     );
+                    // The free roll, when the prediction needs it, is kept for the last pass.
+                    let mut known = None;
+                    let predicted = predicted || {
+                        let free = self.free_roll(arm, port, i, &shifted, &t0_from_ee);
+                        let p = free
+                            .as_ref()
+                            .is_some_and(|f| predicted_free_roll(arm, f, &shifted, &t0_from_ee));
+                        known = Some(free);
+                        p
+                    };
                     let hit = q.map(|q| {
                         // The bin and voxel of the candidate this q reaches.
                         let mut fk = crate::kinematics::ArmScratch::new(&arm.chain);
@@ -523,10 +576,12 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                         let l = arm.lookup(&f);
                         (l.bin, l.compact, q)
                     });
-                    (hit, predicted, spent)
+                    (hit, predicted, spent, known)
                 },
             )
             .collect();
+        let (first, mut known): (Vec<(Hit, bool, u64)>, Vec<Known>) =
+            first.into_iter().map(|(h, p, s, k)| ((h, p, s), k)).unzip();
         let mut bank = SeedBank::default();
         for (hit, _, _) in &first {
             if let Some((b, v, q)) = hit {
@@ -576,6 +631,16 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                 break;
             }
         }
+        // Last pass: the free roll as a continuous variable.
+        spent += self.roll_pass(
+            arm,
+            port,
+            &shifted,
+            &t0_from_ee,
+            &bank,
+            &mut solved,
+            &mut known,
+        );
         let reached = solved.iter().filter(|&&x| x).count();
         let predicted = first.iter().filter(|r| r.1).count();
         PortReach {

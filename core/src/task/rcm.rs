@@ -14,6 +14,18 @@
 //! q_pitch, q_yaw, q_roll follow from the rotations. Both signs are tried; limits and the insertion range
 //! filter. φ = 2πk/K, k = 0..K−1, measured from [`super::perpendicular_basis`] of `d`.
 //!
+//! **The free roll as a continuous variable**: [`RollFamily`] is the closed form at any φ on either
+//! branch ([`RollFamily::candidate_at`]; the sampled candidates above are its values at φ = 2πk/K),
+//! with its analytic rate dᵂT_t0/dφ ([`RollFamily::rate_at`]) and the intervals of φ where the limits
+//! hold ([`RollFamily::intervals`]). A roll-free scope's family is ᵂT_t0(0)·Rx(φ) (one branch, every
+//! φ); a scope not declared roll-free has none.
+//!
+//! | item | what |
+//! |---|---|
+//! | [`rcm_candidates`] | the sampled candidates of a tip target |
+//! | [`RollFamily`] | ᵂT_t0(φ, branch), its rate, its feasible intervals ([`RollInterval`]) |
+//! | [`g_rcm`], [`insertion`], [`rcm_compliant`] | the RCM condition of a tool-base pose |
+//!
 //! ```
 //! use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 //! use trocar::task::{rcm::{rcm_candidates, RcmOptions}, tool::Tool};
@@ -28,12 +40,29 @@
 //!     assert!((back.translation.vector - tip.translation.vector).norm() < 1e-9);
 //!     assert!(cand.rcm_error < 1e-9);
 //! }
+//! // The same poses as a continuous family: every φ of its feasible interval is a candidate.
+//! use trocar::task::rcm::RollFamily;
+//! let family = RollFamily::new(&tool, &tip, &rcm).unwrap();
+//! let phi = 0.123;
+//! let interval = family.interval_containing(phi, 0).unwrap();
+//! assert!(interval.contains(phi));
+//! let cand = family.candidate_at(phi, 0).unwrap();
+//! let back = cand.world_from_t0 * tool.t0_from_tip(&cand.joints).unwrap();
+//! assert!((back.translation.vector - tip.translation.vector).norm() < 1e-9);
+//! // Its rate by φ: a central difference agrees with the analytic one.
+//! let (_, rate) = family.rate_at(phi, 0).unwrap();
+//! let (a, b) = (family.rate_at(phi + 1e-6, 0).unwrap().0, family.rate_at(phi - 1e-6, 0).unwrap().0);
+//! let v = (a.translation.vector - b.translation.vector) / 2e-6;
+//! assert!((v - rate.linear).norm() < 1e-6);
 //! ```
 
-use super::perpendicular_basis;
 use super::tool::{Tool, ToolKind, Wrist, WRIST_DOF};
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use roll::WristedFamily;
 use std::f64::consts::TAU;
+
+mod roll;
+pub use roll::{PoseRate, RollFamily, RollInterval, SCAN_STEP};
 
 /// How to enumerate the free roll of the wristed tool.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -173,59 +202,14 @@ fn wristed_candidates(
     c: &Vector3<f64>,
     roll_samples: usize,
 ) -> Vec<RcmCandidate> {
-    let r_tip = world_from_tip.rotation.to_rotation_matrix();
-    let x_tip = r_tip * Vector3::x();
-    let p_yaw = world_from_tip.translation.vector - x_tip * w.yaw_to_tip();
-    let to_yaw = p_yaw - c;
-    let dist = to_yaw.norm();
+    let Some(family) = WristedFamily::new(tool, w, world_from_tip, c) else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
-    if dist < DEGENERATE {
-        return out;
-    }
-    let (m1, m2) = perpendicular_basis(&(to_yaw / dist));
     for k in 0..roll_samples {
         let phi = TAU * k as f64 / roll_samples as f64;
-        let y0 = m1 * phi.cos() + m2 * phi.sin();
-        let n = x_tip.cross(&y0);
-        if n.norm() < DEGENERATE {
-            continue;
-        }
-        for sign in [1.0, -1.0] {
-            let z1 = n.normalize() * sign;
-            let u1 = y0.cross(&z1);
-            let p_pitch = p_yaw - u1 * w.pitch_to_yaw;
-            let e = p_pitch - c;
-            let depth = e.norm();
-            if depth < DEGENERATE {
-                continue;
-            }
-            let a = e / depth;
-            let y = (y0 - a * a.dot(&y0)).normalize();
-            let r0 = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[a, y, a.cross(&y)]));
-            let u_t0 = r0.inverse() * u1;
-            let q_pitch = (-u_t0.z).atan2(u_t0.x);
-            let r1 = r0 * Rotation3::from_axis_angle(&Vector3::y_axis(), q_pitch);
-            let v = r1.inverse() * x_tip;
-            let q_yaw = v.y.atan2(v.x);
-            let rest =
-                (r1 * Rotation3::from_axis_angle(&Vector3::z_axis(), q_yaw)).inverse() * r_tip;
-            let q_roll = rest[(2, 1)].atan2(rest[(1, 1)]);
-            let Some(q) = into_limits(w, [q_pitch, q_yaw, q_roll]) else {
-                continue;
-            };
-            let world_from_t0 = Isometry3::from_parts(
-                Translation3::from(p_pitch - a * tool.shaft_length),
-                UnitQuaternion::from_rotation_matrix(&r0),
-            );
-            if let Some((insertion, rcm_error)) = rcm_compliant(tool, &world_from_t0, c) {
-                out.push(RcmCandidate {
-                    world_from_t0,
-                    joints: q.to_vec(),
-                    insertion,
-                    rcm_error,
-                    roll: Some(phi),
-                });
-            }
+        for branch in 0..2 {
+            out.extend(family.candidate_at(phi, branch));
         }
     }
     out
