@@ -26,7 +26,7 @@ port_planner:
 
 placement:
   ros__parameters:
-    method: base-mount       # heuristic | base | base-mount | exact
+    method: every-port       # every-port | exact | base-mount | base | heuristic
     eval:
       samples: 1000          # IK-verified targets per port when a goal's n_targets is 0
     max_targets: 20000

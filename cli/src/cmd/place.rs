@@ -205,16 +205,18 @@ pub fn sample_targets(
     Ok((opt, eval))
 }
 
-/// Evaluate every port of a feasible placement (empty when infeasible).
+/// Evaluate every port of a feasible placement (empty when infeasible); the procedure's tools
+/// give the continuous shaft roll.
 pub fn evaluate(
     placement: &Placement,
     models: &[&RobotModel],
+    procedure: &Procedure,
     eval: &TaskTargets,
     opts: &EvalOptions,
     seed: u64,
     tick: &dyn Fn(),
 ) -> Vec<PortReach> {
-    let ev = IkEvaluator::new(opts.clone(), seed);
+    let ev = IkEvaluator::new(opts.clone(), seed).with_tools(procedure.tools.clone());
     let done: Result<_, std::convert::Infallible> =
         evaluate_placement(&ev, placement, models, eval, |_| {
             tick();
@@ -323,7 +325,9 @@ pub fn run(a: PlaceArgs) -> Result<()> {
     let eo = eval_options(samples, a.quick);
     let pb = bar(eval.ports.len() as u64, "IK-verified reach (ports)");
     let t_eval = Instant::now();
-    let reach = evaluate(&placement, &robots, &eval, &eo, a.seed, &|| pb.inc(1));
+    let reach = evaluate(&placement, &robots, &procedure, &eval, &eo, a.seed, &|| {
+        pb.inc(1)
+    });
     pb.finish_and_clear();
     let mut fresh: BTreeMap<usize, f64> = BTreeMap::new();
     if a.verify > 0 && placement.feasible() {

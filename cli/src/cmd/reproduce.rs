@@ -145,7 +145,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
                     .with_context(|| format!("{r} / {} / {}", p.name, m.name()))?;
                 pb.inc(1);
                 let te = Instant::now();
-                let reach = evaluate(&placement, &team, eval, &eo, a.seed, &|| pb.inc(1));
+                let reach = evaluate(&placement, &team, p, eval, &eo, a.seed, &|| pb.inc(1));
                 if reach.is_empty() {
                     pb.inc(p.ports.len() as u64);
                 }

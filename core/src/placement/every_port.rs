@@ -367,7 +367,8 @@ fn plan_assigned_scored(
             ..EvalOptions::default()
         },
         0x1c_5eed,
-    );
+    )
+    .with_tools(p.tools.clone());
     let search = Search {
         setups: &setups,
         humanoids,

@@ -1,7 +1,7 @@
 //! `placement`: the action `~/plan_placement` (`trocar_msgs/PlanPlacement`) over `trocar::placement`.
 //!
 //! A goal names a procedure (its table, patient, room and ports), one robot per humanoid, the method
-//! (`heuristic`, `base`, `base-mount`, `exact`; empty: parameter `method`), the IK-verified targets per
+//! (`every-port`, `exact`, `base-mount`, `base`, `heuristic`; empty: parameter `method`), the IK-verified targets per
 //! port (`n_targets`; 0: parameter `eval.samples`) and a seed. `ports` may refine the procedure's ports:
 //! a `PortSpec` with `tip_targets` replaces that port's sampled targets (world frame, at the procedure's
 //! default table height; `rcm` is the port's RCM for them); its `tool`, `humanoid` (`<robot>_<index>`)
@@ -74,8 +74,8 @@ fn specs() -> Vec<ParamSpec> {
     let mut specs = vec![
         ParamSpec::new(
             "method",
-            V::String("base-mount".into()),
-            "method when a goal gives none: heuristic, base, base-mount, exact",
+            V::String("every-port".into()),
+            "method when a goal gives none: every-port, exact, base-mount, base, heuristic",
         ),
         ParamSpec::new(
             "eval.samples",
@@ -539,7 +539,7 @@ impl Worker {
             samples: n,
             ..EvalOptions::default()
         };
-        let ev = IkEvaluator::new(eo, g.seed);
+        let ev = IkEvaluator::new(eo, g.seed).with_tools(procedure.tools.clone());
         let ports = eval.ports.len().max(1);
         let reach = evaluate_placement(&ev, &placement, &robots, &eval, |done| {
             let rates: Vec<f64> = done.iter().map(|r| r.rate).collect();
