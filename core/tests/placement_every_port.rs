@@ -196,3 +196,41 @@ fn open_ports_that_cannot_be_assigned_are_refused_by_field() {
     let e = Procedure::from_yaml(&bad, &path).unwrap_err().to_string();
     assert!(e.contains("any"), "{e}");
 }
+
+#[test]
+fn a_short_port_is_explained_target_by_target() {
+    use trocar::placement::shortfall::explain_port;
+    let g1 = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 60, 3);
+    let problem = Problem::new(&p, vec![&g1, &g1], &t).unwrap();
+    // The exact method's side-on stance leaves a port short (see the first test).
+    let placement = plan(&problem, &opts(Method::Exact)).unwrap();
+    let eval_set = targets(&p, 200, 1234);
+    let models = [&*g1, &*g1];
+    let r = reach(&placement, &models, &eval_set);
+    let short = r.iter().min_by(|a, b| a.rate.total_cmp(&b.rate)).unwrap();
+    assert!(short.rate < 0.9, "{short:?}");
+    assert_eq!(short.unreached.len(), short.samples - short.reached);
+    let h = &placement.humanoids[short.humanoid];
+    let s = explain_port(
+        models[short.humanoid].arm(short.arm),
+        &h.base.world_from_base(),
+        &h.mounts[short.arm.index()],
+        eval_set.port(short.port).unwrap(),
+        placement.table_height - eval_set.h0,
+        short,
+        &EvalOptions::default(),
+        50,
+    );
+    assert_eq!(s.unreached, short.unreached.len());
+    assert_eq!(s.classified, s.unreached.min(50));
+    let sum = s.out_of_reach + s.orientation + s.self_collision + s.wrist_limits;
+    assert_eq!(sum, s.classified, "{s:?}");
+    assert_eq!(s.out_of_reach > 0, s.out_of_reach_median_cm.is_some());
+    assert!(
+        s.summary.contains(&format!("port {}", short.port)),
+        "{}",
+        s.summary
+    );
+}

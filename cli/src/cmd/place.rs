@@ -16,6 +16,7 @@ use trocar::capmap::{BuildEvent, BuildOptions, GridParams};
 use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator, PortReach};
 use trocar::placement::method::{check_robots, plan, Method, Placement, PlanOptions, Problem};
 use trocar::placement::mount::Mount;
+use trocar::placement::shortfall::{explain_port, Shortfall};
 use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets, OPTIMIZATION_SALT};
 use trocar::placement::RobotModel;
 use trocar::robot::Side;
@@ -233,10 +234,48 @@ fn mount_json(m: &Mount) -> Value {
     })
 }
 
+/// Ports under this IK-verified reach get a breakdown of their unreached targets.
+pub const SHORTFALL_BELOW: f64 = 0.9;
+
+/// Unreached targets classified per port under [`SHORTFALL_BELOW`].
+const SHORTFALL_TARGETS: usize = 200;
+
+/// Why each port under [`SHORTFALL_BELOW`] falls short (by port id).
+pub fn shortfalls(
+    placement: &Placement,
+    models: &[&RobotModel],
+    eval: &TaskTargets,
+    reach: &[PortReach],
+    opts: &EvalOptions,
+) -> BTreeMap<usize, Shortfall> {
+    let mut out = BTreeMap::new();
+    for r in reach.iter().filter(|r| r.rate < SHORTFALL_BELOW) {
+        let Some(port) = eval.port(r.port) else {
+            continue;
+        };
+        let h = &placement.humanoids[r.humanoid];
+        out.insert(
+            r.port,
+            explain_port(
+                models[r.humanoid].arm(r.arm),
+                &h.base.world_from_base(),
+                &h.mounts[r.arm.index()],
+                port,
+                placement.table_height - eval.h0,
+                r,
+                opts,
+                SHORTFALL_TARGETS,
+            ),
+        );
+    }
+    out
+}
+
 /// The `place --json` document.
 pub fn placement_json(
     placement: &Placement,
     reach: &[PortReach],
+    shortfall: &BTreeMap<usize, Shortfall>,
     eval: &EvalOptions,
     seed: u64,
     timings: Value,
@@ -260,6 +299,7 @@ pub fn placement_json(
                         "seconds": r.map(|r| r.seconds),
                         "samples": r.map(|r| r.samples),
                         "map_coverage_optimization": h.map_coverage[side.index()],
+                        "shortfall": shortfall.get(id),
                     })
                 })
                 .collect();
@@ -269,6 +309,7 @@ pub fn placement_json(
                 "base": {"x": h.base.x, "y": h.base.y, "z": h.base.z, "yaw": h.base.yaw, "yaw_deg": h.base.yaw.to_degrees()},
                 "mounts": {"left": mount_json(&h.mounts[0]), "right": mount_json(&h.mounts[1])},
                 "score": h.score,
+                "note": h.note,
                 "ports": ports,
             })
         })
@@ -348,6 +389,7 @@ pub fn run(a: PlaceArgs) -> Result<()> {
             fresh.insert(port.port, r);
         }
     }
+    let shortfall = shortfalls(&placement, &robots, &eval, &reach, &eo);
     let timings = json!({
         "maps": map_s,
         "targets": targets_s,
@@ -356,7 +398,7 @@ pub fn run(a: PlaceArgs) -> Result<()> {
         "total": t.elapsed().as_secs_f64(),
     });
     if a.json {
-        let mut v = placement_json(&placement, &reach, &eo, a.seed, timings);
+        let mut v = placement_json(&placement, &reach, &shortfall, &eo, a.seed, timings);
         if a.verify > 0 {
             v["verify"] = json!({"targets": a.verify, "attempts_per_candidate": 32,
                 "fresh_reach": fresh.iter().map(|(k, v)| (k.to_string(), json!(v))).collect::<serde_json::Map<_, _>>()});
@@ -413,6 +455,9 @@ pub fn run(a: PlaceArgs) -> Result<()> {
                 );
             }
         }
+    }
+    for s in shortfall.values() {
+        println!("  {}", s.summary);
     }
     if let Some(c) = placement.robots_clear {
         println!("robots clear of each other at representative poses: {c}");

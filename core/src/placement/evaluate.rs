@@ -212,6 +212,9 @@ pub struct PortReach {
     /// IK starts spent.
     pub ik_attempts: u64,
     pub seconds: f64,
+    /// Indices (into the port's targets) of the targets not reached, in order.
+    #[serde(skip)]
+    pub unreached: Vec<u32>,
 }
 
 /// Evaluates the reach of a port at a placement (REACH-style seam).
@@ -661,6 +664,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             },
             ik_attempts: spent,
             seconds: t.elapsed().as_secs_f64(),
+            unreached: (0..n as u32).filter(|&i| !solved[i as usize]).collect(),
         }
     }
 }

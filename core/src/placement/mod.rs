@@ -14,7 +14,9 @@
 //! | [`exact`] | beyond the reference: exact objective, coarse-to-fine search, joint placement of the humanoids |
 //! | [`heuristic`] | the reference's heuristic baseline (Sec. IV-C formula) |
 //! | [`evaluate`] | IK-verified reach rate per port |
-//! | [`method`] | the method enum (YAML/CLI) and the small traits at the seams; [`method::plan`] runs one |
+//! | [`shortfall`] | why a port falls short: its unreached targets by cause |
+//! | [`every_port`] | beyond the reference, the default: worst port first, IK in the loop, open assignments |
+//! | [`method`] | the method enum (YAML/CLI) and its options; [`method::plan`] runs one (heuristic, voting, exact_planner, every_port: one file each) |
 //! | [`report`] | Table II layout (Markdown, JSON) next to the reference's published numbers |
 //! | [`plot`] | floor-tile figures (PNG) in the manner of the reference's Fig. 1 and Fig. 5 |
 //!
@@ -36,6 +38,7 @@ pub mod mount;
 pub mod plot;
 pub mod report;
 mod setup;
+pub mod shortfall;
 pub mod targets;
 pub mod vote;
 mod voting;
