@@ -389,19 +389,26 @@ fn quick_reproduce_writes_the_report_and_shows_the_findings() {
     let figs = std::fs::read_dir(dir.path().join("figures"))
         .unwrap()
         .count();
-    assert_eq!(figs, 3 * 2, "a Base+Mount and an exact figure per robot");
+    assert_eq!(
+        figs,
+        3 * 3,
+        "a Base+Mount, an exact and an every-port figure per robot"
+    );
     let md = std::fs::read_to_string(dir.path().join("table.md")).unwrap();
     assert!(md.contains("Optimize Base+Mount") && md.contains("Workspace volume"));
+    assert!(md.contains("Every port (ours)") && md.contains("The worst port of each setup"));
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("table.json")).unwrap())
             .unwrap();
     let cells = v["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 3 * 4);
+    assert_eq!(cells.len(), 3 * 5);
     // Mean IK-verified reach per robot over the three reference methods: H1 far below the others.
     let mean = |robot: &str| {
         let r: Vec<f64> = cells
             .iter()
-            .filter(|c| c["robot"] == robot && c["method"] != "exact")
+            .filter(|c| {
+                c["robot"] == robot && c["method"] != "exact" && c["method"] != "every-port"
+            })
             .flat_map(|c| {
                 c["reach"]
                     .as_array()
@@ -442,4 +449,38 @@ fn quick_reproduce_writes_the_report_and_shows_the_findings() {
         }
     }
     assert!(2 * ge > n, "Base+Mount ≥ Base on {ge} of {n} ports");
+}
+
+#[test]
+fn every_port_is_the_default_and_short_ports_are_explained() {
+    let v = json(&[
+        "place",
+        "--procedure",
+        "cholecystectomy",
+        "--robots",
+        "g1,g1",
+        "--quick",
+        "--samples",
+        "60",
+        "--json",
+    ]);
+    assert_eq!(v["method"], "every-port");
+    assert_eq!(v["status"], "feasible");
+    for h in v["humanoids"].as_array().unwrap() {
+        for p in h["ports"].as_array().unwrap() {
+            let reach = p["reach"].as_f64().unwrap();
+            let s = &p["shortfall"];
+            if reach < 0.9 {
+                let n = |k: &str| s[k].as_u64().unwrap();
+                let sum =
+                    n("out_of_reach") + n("orientation") + n("self_collision") + n("wrist_limits");
+                assert_eq!(sum, n("classified"), "{s}");
+                assert!(
+                    n("classified") > 0 && s["summary"].as_str().unwrap().contains("unreached")
+                );
+            } else {
+                assert!(s.is_null(), "{p}");
+            }
+        }
+    }
 }
