@@ -1,7 +1,9 @@
 //! Self-collision of one arm's configuration against the robot's own body (the other arm held at
 //! its nominal pose), skipping the allowed-touch pairs of `robot.yaml`.
 //!
-//! Broad phase: bounding spheres (cheap, rejects most pairs), then bounding capsules (segment
+//! Broad phase: bounding spheres (cheap, rejects most pairs), first of each moving link (all its
+//! shapes) against a sphere tree over the static shapes and against the other moving links, then
+//! of its shapes; then bounding capsules (segment
 //! distance: tight for the arms' cylinders and elongated boxes, and exact for capsules and
 //! spheres), then one separating axis (the line between the capsule axes' closest points, by the
 //! shapes' support functions: it separates most near misses of boxes and cylinders); narrow
@@ -79,6 +81,7 @@ const SEPARATION_SLACK: f64 = 1e-9;
 
 /// One shape of a pair as placed now: its frame and the shape, and its sphere centre (base
 /// frame).
+#[cfg(test)]
 #[derive(Clone, Copy)]
 struct PairSide<'a>(&'a Frame, &'a Placed, &'a Vector3<f64>);
 
@@ -235,6 +238,42 @@ fn support(f: &Frame, a: &Placed, d: &Vector3<f64>) -> Option<f64> {
     Some(f.p.dot(d) + a.from_shape.p.dot(&df) + a.support.at(&ds)?)
 }
 
+/// The shapes of one moving link: their range in `moving`, and a sphere around their bounding
+/// spheres (segment frame).
+#[derive(Clone, Debug)]
+struct Group {
+    shapes: std::ops::Range<u32>,
+    center: Vector3<f64>,
+    radius: f64,
+}
+
+impl Group {
+    fn around(shapes: std::ops::Range<u32>, moving: &[Placed]) -> Group {
+        let of = &moving[shapes.start as usize..shapes.end as usize];
+        let (lo, hi) = of.iter().fold(
+            (
+                Vector3::repeat(f64::INFINITY),
+                Vector3::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), m| {
+                let r = Vector3::repeat(m.radius);
+                (lo.inf(&(m.center - r)), hi.sup(&(m.center + r)))
+            },
+        );
+        let center = (lo + hi) / 2.0;
+        let radius = of
+            .iter()
+            .map(|m| (m.center - center).norm() + m.radius)
+            .fold(0.0, f64::max)
+            + CAPSULE_SLACK;
+        Group {
+            shapes,
+            center,
+            radius,
+        }
+    }
+}
+
 /// Precomputed collision model of one arm (immutable; share it).
 #[derive(Clone)]
 pub struct SelfCollision {
@@ -243,29 +282,32 @@ pub struct SelfCollision {
     seg: Vec<usize>,
     moving: Vec<Placed>,
     statics: Vec<Placed>,
+    /// Every checked (moving, static) and (moving, moving) shape pair (the reference of the tests).
     pairs_ms: Vec<(u32, u32)>,
     pairs_mm: Vec<(u32, u32)>,
-    /// For [`Self::check_level`]: moving shapes, (moving, static) and (moving, moving) pairs grouped
-    /// by the highest segment they depend on; `*_start[l]..*_start[l + 1]` is level `l`.
-    by_level_moving: Vec<u32>,
-    by_level_mm: Vec<(u32, u32)>,
-    /// The squared bounding-sphere radius sums of `pairs_mm` and `by_level_mm`, pair by pair.
-    pairs_mm_r2: Vec<f64>,
-    by_level_mm_r2: Vec<f64>,
-    moving_start: Vec<usize>,
-    mm_start: Vec<usize>,
+    /// The moving links, in segment order.
+    groups: Vec<Group>,
+    /// Checked (moving link, moving link) pairs grouped by the higher segment, with their squared
+    /// sphere radius sums; `*_start[l]..*_start[l + 1]` is level `l` (as for `groups`).
+    group_pairs: Vec<(u32, u32)>,
+    group_pairs_r2: Vec<f64>,
+    groups_start: Vec<usize>,
+    pairs_start: Vec<usize>,
     /// Bounding-sphere tree over the static shapes (depth-first, with skip links), and which
-    /// static shapes each moving shape is checked against (`moving × statics`, row-major).
+    /// static shapes each moving link is checked against (`groups × statics`, row-major).
     static_tree: Vec<SphereNode>,
-    ms_checked: Vec<bool>,
+    gs_checked: Vec<bool>,
     pub link_names: Vec<String>,
 }
 
 /// Per-thread buffers of [`SelfCollision::check`].
 #[derive(Debug, Clone, Default)]
 pub struct CollisionScratch {
-    /// Bounding-sphere centres of the moving shapes in the base frame (the capsule ends are
-    /// placed only for the few pairs whose spheres meet).
+    /// Bounding-sphere centres (base frame) of the moving links, and of their shapes where
+    /// `placed` says so: a link's shapes are placed only when its sphere meets another (the
+    /// capsule ends only for the few pairs whose spheres meet).
+    group_centers: Vec<Vector3<f64>>,
+    placed: Vec<bool>,
     centers: Vec<Vector3<f64>>,
 }
 
@@ -353,41 +395,69 @@ impl SelfCollision {
                 }
             }
         }
-        // Group by level (stable, so each level keeps the order of `check`).
-        let levels = arm.dof();
-        let group = |items: &[(u32, u32)], level: &dyn Fn(&(u32, u32)) -> usize| {
-            let mut out: Vec<(u32, u32)> = Vec::with_capacity(items.len());
-            let mut start = vec![0];
-            for l in 0..levels {
-                out.extend(items.iter().filter(|p| level(p) == l));
-                start.push(out.len());
+        // Moving links (the shapes of a link are consecutive, as `robot.shapes` lists them), in
+        // segment order (stable), so that each level's links are consecutive.
+        let mut ranges: Vec<std::ops::Range<u32>> = Vec::new();
+        for a in 0..moving.len() as u32 {
+            match ranges.last_mut() {
+                Some(r) if moving[r.start as usize].link == moving[a as usize].link => {
+                    r.end = a + 1
+                }
+                _ => ranges.push(a..a + 1),
             }
-            (out, start)
-        };
-        let singles: Vec<(u32, u32)> = (0..moving.len() as u32).map(|m| (m, 0)).collect();
-        let (by_level_moving, moving_start) = group(&singles, &|p| seg[p.0 as usize]);
-        let by_level_moving = by_level_moving.into_iter().map(|p| p.0).collect();
-        let mut ms_checked = vec![false; moving.len() * statics.len()];
-        for &(a, b) in &pairs_ms {
-            ms_checked[a as usize * statics.len() + b as usize] = true;
+        }
+        let mut groups: Vec<Group> = ranges
+            .into_iter()
+            .map(|r| Group::around(r, &moving))
+            .collect();
+        groups.sort_by_key(|g| seg[g.shapes.start as usize]);
+        let group_seg: Vec<usize> = groups
+            .iter()
+            .map(|g| seg[g.shapes.start as usize])
+            .collect();
+        let link_of = |g: &Group| moving[g.shapes.start as usize].link;
+        let levels = arm.dof();
+        let mut groups_start = vec![0];
+        for l in 0..levels {
+            let end = groups_start[l]
+                + group_seg[groups_start[l]..]
+                    .iter()
+                    .take_while(|&&k| k == l)
+                    .count();
+            groups_start.push(end);
+        }
+        let mut group_pairs = Vec::new();
+        let mut pairs_start = vec![0];
+        for l in 0..levels {
+            for b in groups_start[l]..groups_start[l + 1] {
+                for a in 0..b {
+                    let (ga, gb) = (&groups[a], &groups[b]);
+                    if group_seg[a] != group_seg[b] && !robot.allowed_pair(link_of(ga), link_of(gb))
+                    {
+                        group_pairs.push((a as u32, b as u32));
+                    }
+                }
+            }
+            pairs_start.push(group_pairs.len());
+        }
+        let group_pairs_r2 = group_pairs
+            .iter()
+            .map(|&(a, b)| {
+                let r = groups[a as usize].radius + groups[b as usize].radius;
+                r * r
+            })
+            .collect();
+        let mut gs_checked = vec![false; groups.len() * statics.len()];
+        for (g, group) in groups.iter().enumerate() {
+            for (b, st) in statics.iter().enumerate() {
+                gs_checked[g * statics.len() + b] = !robot.allowed_pair(link_of(group), st.link);
+            }
         }
         let mut static_tree = Vec::new();
         let mut items: Vec<u32> = (0..statics.len() as u32).collect();
         if !items.is_empty() {
             sphere_tree(&mut items, &statics, &mut static_tree);
         }
-        let (by_level_mm, mm_start) =
-            group(&pairs_mm, &|p| seg[p.0 as usize].max(seg[p.1 as usize]));
-        let r2 = |pairs: &[(u32, u32)]| -> Vec<f64> {
-            pairs
-                .iter()
-                .map(|&(a, b)| {
-                    let r = moving[a as usize].radius + moving[b as usize].radius;
-                    r * r
-                })
-                .collect()
-        };
-        let (pairs_mm_r2, by_level_mm_r2) = (r2(&pairs_mm), r2(&by_level_mm));
         SelfCollision {
             side,
             seg,
@@ -395,14 +465,13 @@ impl SelfCollision {
             statics,
             pairs_ms,
             pairs_mm,
-            pairs_mm_r2,
-            by_level_mm_r2,
-            by_level_moving,
-            by_level_mm,
-            moving_start,
-            mm_start,
+            groups,
+            group_pairs,
+            group_pairs_r2,
+            groups_start,
+            pairs_start,
             static_tree,
-            ms_checked,
+            gs_checked,
             link_names: tree.link_names.clone(),
         }
     }
@@ -413,7 +482,7 @@ impl SelfCollision {
     }
 
     /// Moving shape `a` as placed by `fk` (its centre current in `cs`).
-    #[inline]
+    #[cfg(test)]
     fn moving_side<'a>(
         &'a self,
         fk: &'a ArmScratch,
@@ -425,30 +494,83 @@ impl SelfCollision {
     }
 
     /// Static shape `b` (base frame).
-    #[inline]
+    #[cfg(test)]
     fn static_side(&self, b: u32) -> PairSide<'_> {
         let s = &self.statics[b as usize];
         PairSide(&Frame::IDENTITY, s, &s.center)
     }
 
-    /// The first static shape (in tree order) that moving shape `a` collides with: the walk skips
-    /// every subtree whose sphere misses `a`'s, so most of the body costs one test.
+    /// The frame of moving link `g`'s segment.
     #[inline]
-    fn against_statics(&self, fk: &ArmScratch, cs: &CollisionScratch, a: u32) -> Option<u32> {
-        let ma = self.moving_side(fk, cs, a);
-        let (c, r) = (ma.2, ma.1.radius);
-        let row = &self.ms_checked[a as usize * self.statics.len()..][..self.statics.len()];
+    fn group_frame<'a>(&self, fk: &'a ArmScratch, g: usize) -> &'a Frame {
+        &fk.frames[self.seg[self.groups[g].shapes.start as usize]]
+    }
+
+    /// Place the shapes' sphere centres of moving link `g` (base frame), once per placement of
+    /// its segment.
+    #[inline]
+    fn place(&self, fk: &ArmScratch, cs: &mut CollisionScratch, g: usize) {
+        if cs.placed[g] {
+            return;
+        }
+        cs.placed[g] = true;
+        let f = self.group_frame(fk, g);
+        let r = &self.groups[g].shapes;
+        for m in r.start as usize..r.end as usize {
+            cs.centers[m] = f.p + f.r * self.moving[m].center;
+        }
+    }
+
+    /// Place moving link `g`'s sphere (its shapes later, on demand).
+    #[inline]
+    fn place_group(&self, fk: &ArmScratch, cs: &mut CollisionScratch, g: usize) {
+        let f = self.group_frame(fk, g);
+        cs.group_centers[g] = f.p + f.r * self.groups[g].center;
+        cs.placed[g] = false;
+    }
+
+    fn fit_scratch(&self, cs: &mut CollisionScratch) {
+        if cs.centers.len() != self.moving.len() || cs.placed.len() != self.groups.len() {
+            cs.centers.resize(self.moving.len(), Vector3::zeros());
+            cs.group_centers.resize(self.groups.len(), Vector3::zeros());
+            cs.placed.resize(self.groups.len(), false);
+        }
+    }
+
+    /// The first (moving shape, static shape) pair of moving link `g` that collides, static
+    /// shapes in tree order: the walk skips every subtree whose sphere misses the link's, so most
+    /// of the body costs one test; at a static shape the link's spheres meet, its shapes are
+    /// tested one by one.
+    #[inline]
+    fn against_statics(
+        &self,
+        fk: &ArmScratch,
+        cs: &mut CollisionScratch,
+        g: usize,
+    ) -> Option<(u32, u32)> {
+        let (c, r) = (cs.group_centers[g], self.groups[g].radius);
+        let n = self.statics.len();
+        let row = &self.gs_checked[g * n..][..n];
+        let shapes = self.groups[g].shapes.clone();
+        let f = self.group_frame(fk, g);
         let mut i = 0;
-        while let Some(n) = self.static_tree.get(i) {
-            let rr = r + n.radius;
-            if (c - n.center).norm_squared() > rr * rr {
-                i = n.skip as usize;
+        while let Some(node) = self.static_tree.get(i) {
+            let rr = r + node.radius;
+            if (c - node.center).norm_squared() > rr * rr {
+                i = node.skip as usize;
                 continue;
             }
-            if n.leaf != INNER && row[n.leaf as usize] {
-                let b = self.static_side(n.leaf);
-                if self.pair(ma.0, ma.1, b.0, b.1) {
-                    return Some(n.leaf);
+            if node.leaf != INNER && row[node.leaf as usize] {
+                self.place(fk, cs, g);
+                let b = &self.statics[node.leaf as usize];
+                for a in shapes.clone() {
+                    let ma = &self.moving[a as usize];
+                    let rr = ma.radius + b.radius;
+                    if (cs.centers[a as usize] - b.center).norm_squared() <= rr * rr
+                        && self.pair(f, ma, &Frame::IDENTITY, b)
+                    {
+                        return Some((a, node.leaf));
+                    }
                 }
             }
             i += 1;
@@ -522,68 +644,74 @@ impl SelfCollision {
     /// level `l` holds for every value of the joints above `l`, so their subtree can be skipped.
     /// Calling it for levels `0..dof` checks exactly the pairs of [`Self::check`].
     pub fn check_level(&self, fk: &ArmScratch, cs: &mut CollisionScratch, level: usize) -> bool {
-        if cs.centers.len() != self.moving.len() {
-            cs.centers.resize(self.moving.len(), Vector3::zeros());
+        self.fit_scratch(cs);
+        let links = self.groups_start[level]..self.groups_start[level + 1];
+        for g in links.clone() {
+            self.place_group(fk, cs, g);
         }
-        let f = &fk.frames[level];
-        for &m in &self.by_level_moving[self.moving_start[level]..self.moving_start[level + 1]] {
-            let mv = &self.moving[m as usize];
-            cs.centers[m as usize] = f.p + f.r * mv.center;
-            if self.against_statics(fk, cs, m).is_some() {
+        for g in links {
+            if self.against_statics(fk, cs, g).is_some() {
                 return true;
             }
         }
-        let span = self.mm_start[level]..self.mm_start[level + 1];
-        self.moving_pair_hit(
-            fk,
-            cs,
-            &self.by_level_mm[span.clone()],
-            &self.by_level_mm_r2[span],
-        )
-        .is_some()
+        let span = self.pairs_start[level]..self.pairs_start[level + 1];
+        self.moving_pair_hit(fk, cs, span).is_some()
     }
 
     /// A colliding (link, link) pair, None when the configuration is collision-free: the first
-    /// found (moving shapes in order against the static body, then moving against moving).
+    /// found (moving links in order against the static body, then moving against moving).
     pub fn first_collision(
         &self,
         fk: &ArmScratch,
         cs: &mut CollisionScratch,
     ) -> Option<(usize, usize)> {
-        cs.centers.clear();
-        for (m, &k) in self.moving.iter().zip(&self.seg) {
-            let f = &fk.frames[k];
-            cs.centers.push(f.p + f.r * m.center);
+        self.fit_scratch(cs);
+        for g in 0..self.groups.len() {
+            self.place_group(fk, cs, g);
         }
-        for a in 0..self.moving.len() as u32 {
-            if let Some(b) = self.against_statics(fk, cs, a) {
+        for g in 0..self.groups.len() {
+            if let Some((a, b)) = self.against_statics(fk, cs, g) {
                 let (m, s) = (&self.moving[a as usize], &self.statics[b as usize]);
                 return Some((m.link, s.link));
             }
         }
-        let (a, b) = self.moving_pair_hit(fk, cs, &self.pairs_mm, &self.pairs_mm_r2)?;
+        let (a, b) = self.moving_pair_hit(fk, cs, 0..self.group_pairs.len())?;
         let (ma, mb) = (&self.moving[a as usize], &self.moving[b as usize]);
         Some((ma.link, mb.link))
     }
 
-    /// The first of the (moving, moving) `pairs` that collides: the sphere test on the centres
-    /// and the pairs' squared radius sums `r2`, then [`Self::pair`].
+    /// The first colliding (moving shape, moving shape) pair of the moving-link pairs `span` of
+    /// `group_pairs`: the links' sphere test, then their shapes' sphere tests and
+    /// [`Self::pair`].
     #[inline]
     fn moving_pair_hit(
         &self,
         fk: &ArmScratch,
-        cs: &CollisionScratch,
-        pairs: &[(u32, u32)],
-        r2: &[f64],
+        cs: &mut CollisionScratch,
+        span: std::ops::Range<usize>,
     ) -> Option<(u32, u32)> {
-        let c = &cs.centers[..self.moving.len()];
-        for (&(a, b), &r2) in pairs.iter().zip(r2) {
-            if (c[a as usize] - c[b as usize]).norm_squared() > r2 {
+        for (&(ga, gb), &r2) in self.group_pairs[span.clone()]
+            .iter()
+            .zip(&self.group_pairs_r2[span])
+        {
+            let (ga, gb) = (ga as usize, gb as usize);
+            if (cs.group_centers[ga] - cs.group_centers[gb]).norm_squared() > r2 {
                 continue;
             }
-            let (sa, sb) = (self.moving_side(fk, cs, a), self.moving_side(fk, cs, b));
-            if self.pair(sa.0, sa.1, sb.0, sb.1) {
-                return Some((a, b));
+            self.place(fk, cs, ga);
+            self.place(fk, cs, gb);
+            let (fa, fb) = (self.group_frame(fk, ga), self.group_frame(fk, gb));
+            for a in self.groups[ga].shapes.clone() {
+                let ma = &self.moving[a as usize];
+                for b in self.groups[gb].shapes.clone() {
+                    let mb = &self.moving[b as usize];
+                    let r = ma.radius + mb.radius;
+                    if (cs.centers[a as usize] - cs.centers[b as usize]).norm_squared() <= r * r
+                        && self.pair(fa, ma, fb, mb)
+                    {
+                        return Some((a, b));
+                    }
+                }
             }
         }
         None
@@ -729,6 +857,9 @@ mod tests {
                         .collect();
                     fk_all(arm, &mut s, &q);
                     let fast = coll.first_collision(&s, &mut cs);
+                    for g in 0..coll.groups.len() {
+                        coll.place(&s, &mut cs, g);
+                    }
                     let reference = all_colliding(&coll, &s, &cs);
                     assert_eq!(
                         fast.is_some(),
