@@ -13,60 +13,930 @@
 <robot name="g1">
   <link name="pelvis">
     <collision name="pelvis_c0">
-      <origin xyz="0.0004 0 -0.0747" rpy="0 0 0"/>
+      <origin xyz="0.0019 0 -0.074" rpy="0 0 0"/>
       <geometry>
-        <box size="0.117 0.1353 0.1545"/>
+        <box size="0.1 0.132 0.096"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c1">
+      <origin xyz="-0.0531 0 -0.066" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0105 0.1 0.072"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c2">
+      <origin xyz="0.0001 0 -0.1359" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0551 0.1294 0.0282"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c3">
+      <origin xyz="0.0567 0 -0.0692" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.01 0.084 0.0704"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c4">
+      <origin xyz="-0.0001 0 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.088 0.068 0.0289"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c5">
+      <origin xyz="-0.04 0 -0.1222" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0188 0.068 0.052"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c6">
+      <origin xyz="0.0431 0 -0.131" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0437 0.0627 0.0064"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c7">
+      <origin xyz="-0.0007 -0.0394 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0469 0.0177 0.0288"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c8">
+      <origin xyz="-0.0007 0.0394 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0469 0.0177 0.0288"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c9">
+      <origin xyz="0.0002 0 -0.1511" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.034 0.045 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c10">
+      <origin xyz="-0.0433 0 -0.1336" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0024 0.0423 0.0313"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c11">
+      <origin xyz="-0.0511 -0.0556 -0.0678" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0064 0.0112 0.0648"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c12">
+      <origin xyz="-0.0511 0.0556 -0.0678" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0064 0.0112 0.0648"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c13">
+      <origin xyz="-0.0001 0.067 -0.0498" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0719 0.002 0.0254"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c14">
+      <origin xyz="-0.0001 -0.067 -0.0498" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0719 0.002 0.0254"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c15">
+      <origin xyz="0.0408 0 -0.1206" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0485 0.084 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c16">
+      <origin xyz="0.0547 -0.0492 -0.0668" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0061 0.0145 0.0595"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c17">
+      <origin xyz="0.0547 0.0492 -0.0668" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0061 0.0145 0.0595"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c18">
+      <origin xyz="-0.0321 -0.0493 -0.1265" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0137 0.0307 0.0234"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c19">
+      <origin xyz="-0.0321 0.0493 -0.1265" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0137 0.0307 0.0234"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c20">
+      <origin xyz="0.0327 -0.0533 -0.13" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.017 0.0227 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c21">
+      <origin xyz="0.0327 0.0533 -0.13" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.017 0.0227 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c22">
+      <origin xyz="0.0483 0 -0.0224" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0113 0.052 0.0236"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c23">
+      <origin xyz="-0.0371 0 -0.026" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0263 0.083 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c24">
+      <origin xyz="-0.0506 -0.039 -0.1092" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0054 0.0101 0.0145"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c25">
+      <origin xyz="-0.0506 0.039 -0.1092" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0054 0.0101 0.0145"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c26">
+      <origin xyz="0.0291 -0.038 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.013 0.008 0.0288"/>
+      </geometry>
+    </collision>
+    <collision name="pelvis_c27">
+      <origin xyz="0.0291 0.038 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.013 0.008 0.0288"/>
       </geometry>
     </collision>
   </link>
   <link name="pelvis_contour_link"/>
   <link name="left_hip_pitch_link">
     <collision name="left_hip_pitch_link_c0">
-      <origin xyz="-0.0024 0.0494 -0.0254" rpy="0 -0.174904 0"/>
+      <origin xyz="0.0012 0.0183 -0.0014" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0711 0.0999 0.1103"/>
+        <box size="0.0585 0.0227 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c1">
+      <origin xyz="0.0036 0.052 -0.0592" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0738 0.042 0.0278"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c2">
+      <origin xyz="-0.0013 0.053 -0.0308" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.076 0.092 0.0435"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c3">
+      <origin xyz="0.0021 0.0154 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.0312 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c4">
+      <origin xyz="0.0024 0.0509 -0.0764" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0642 0.0454 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c5">
+      <origin xyz="0.0104 0.0035 -0.0293" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0514 0.0074 0.0485"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c6">
+      <origin xyz="0.0034 0.0464 0.0186" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0456 0.0345 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c7">
+      <origin xyz="-0.006 0.0506 -0.0035" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.073 0.0472 0.0289"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c8">
+      <origin xyz="0.0059 0.0763 0.0034" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0491 0.0205 0.0446"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c9">
+      <origin xyz="-0.0213 0.0055 -0.0031" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0167 0.0115 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c10">
+      <origin xyz="0.0031 0.0794 -0.0587" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.073 0.0319 0.0216"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c11">
+      <origin xyz="0.0032 0.0228 -0.0581" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0731 0.0232 0.032"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c12">
+      <origin xyz="0.012 0.0352 0.0293" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0337 0.0219 0.0047"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c13">
+      <origin xyz="0.021 0.0034 0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0161 0.0072 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c14">
+      <origin xyz="-0.0298 0.0769 -0.0081" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0228 0.0175 0.0218"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c15">
+      <origin xyz="-0.0343 0.0252 -0.0091" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0131 0.0174 0.014"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c16">
+      <origin xyz="0.0134 0.0103 0.0361" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0165 0.01 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c17">
+      <origin xyz="-0.0197 0.0407 0.0184" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0012 0.0194 0.0082"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_pitch_link_c18">
+      <origin xyz="0.0366 0.051 -0.0738" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0048 0.0238 0.0016"/>
       </geometry>
     </collision>
   </link>
   <link name="left_hip_roll_link">
     <collision name="left_hip_roll_link_c0">
-      <origin xyz="-0.0005 -0.0009 -0.0935" rpy="0 0 0"/>
+      <origin xyz="0.0393 -0.0011 -0.0934" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0518 0.0931 0.0614"/>
+        <box size="0.0782 0.068 0.0616"/>
       </geometry>
     </collision>
     <collision name="left_hip_roll_link_c1">
-      <origin xyz="0.0529 -0.0002 -0.0406" rpy="0 0 0"/>
+      <origin xyz="0.0254 0.0009 -0.1072" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0548 0.0979 0.1672"/>
+        <box size="0.0833 0.088 0.0342"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c2">
+      <origin xyz="0.0501 0.0009 -0.0441" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0353 0.096 0.0919"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c3">
+      <origin xyz="0.0678 -0.0011 -0.0066" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0157 0.056 0.0615"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c4">
+      <origin xyz="0.0305 -0.041 -0.0971" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0617 0.0122 0.054"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c5">
+      <origin xyz="0.0738 0.0025 -0.0653" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0117 0.0649 0.1024"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c6">
+      <origin xyz="-0.0202 0.0004 -0.1099" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0083 0.0711 0.0284"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c7">
+      <origin xyz="0.0291 0.0428 -0.0927" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0534 0.0115 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c8">
+      <origin xyz="0.0425 0.0047 0.0198" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0184 0.052 0.0362"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c9">
+      <origin xyz="0.0422 -0.0479 -0.0446" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0267 0.0029 0.0843"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c10">
+      <origin xyz="-0.0093 0 -0.0775" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0195 0.0475 0.0093"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c11">
+      <origin xyz="0.0567 -0.0011 0.0197" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0283 0.0484 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c12">
+      <origin xyz="0.0424 -0.0003 0.0393" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0122 0.0344 0.0202"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c13">
+      <origin xyz="0.0691 -0.0369 -0.0671" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.02 0.0057 0.114"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c14">
+      <origin xyz="0.0512 0.0323 0.0222" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.033 0.0082 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c15">
+      <origin xyz="0.0505 -0.0252 0.0138" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0344 0.0417 0.0225"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c16">
+      <origin xyz="0.0799 -0.0001 -0.0765" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0009 0.0238 0.0421"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c17">
+      <origin xyz="-0.0253 -0.0001 -0.1157" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0025 0.0444 0.0169"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c18">
+      <origin xyz="0.0008 0.0312 -0.0815" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0276 0.0129 0.0173"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c19">
+      <origin xyz="0.0411 -0.0292 0.0315" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0127 0.0336 0.0079"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c20">
+      <origin xyz="0.0686 0.0361 -0.0662" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0071 0.0092 0.1119"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c21">
+      <origin xyz="0.0534 0.0283 0.0089" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0363 0.0166 0.031"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c22">
+      <origin xyz="-0.0059 0.0001 -0.0861" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0186 0.0417 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c23">
+      <origin xyz="0.0284 -0.0398 -0.0741" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0118 0.0131 0.024"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c24">
+      <origin xyz="0.0482 0.0435 0.0064" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0269 0.0067 0.0103"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c25">
+      <origin xyz="-0.0018 -0.0257 -0.0815" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0157 0.0185 0.0173"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c26">
+      <origin xyz="0.0222 0.0359 -0.07" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0209 0.0061 0.0149"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c27">
+      <origin xyz="0.0467 -0.0337 0.024" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.024 0.0343 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c28">
+      <origin xyz="0.0661 -0.0001 0.0303" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0071 0.0314 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c29">
+      <origin xyz="0.0408 0.0358 0.0273" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0122 0.004 0.0176"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c30">
+      <origin xyz="0.0411 0.0207 0.0394" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0128 0.0077 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c31">
+      <origin xyz="0.069 -0.0314 0.0122" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0031 0.0245 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c32">
+      <origin xyz="-0.0027 -0.0388 -0.0968" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0052 0.0101 0.0187"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c33">
+      <origin xyz="0 0.0397 -0.0879" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0107 0.0101 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c34">
+      <origin xyz="0.0269 -0.0474 -0.0752" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0194 0.0025 0.0152"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c35">
+      <origin xyz="0.0529 -0.0007 0.0378" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0034 0.0207 0.0025"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c36">
+      <origin xyz="0.0472 -0.0449 0.0034" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0249 0.0036 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c37">
+      <origin xyz="0.0173 -0.0364 -0.0664" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0122 0.0027 0.0076"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c38">
+      <origin xyz="-0.0168 -0.0357 -0.1151" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0016 0.0013 0.018"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c39">
+      <origin xyz="0.0691 0.0348 -0.1231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0046 0.0038 0.002"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_roll_link_c40">
+      <origin xyz="0.0262 0.0448 -0.0617" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0215 0.0079 0.004"/>
       </geometry>
     </collision>
   </link>
   <link name="left_hip_yaw_link">
     <collision name="left_hip_yaw_link_c0">
-      <origin xyz="-0.0508 -0.0039 -0.1527" rpy="-0.156532 0.803358 -0.066602"/>
+      <origin xyz="-0.0013 -0.0004 -0.0315" rpy="0 0 0"/>
       <geometry>
-        <capsule radius="0.0527" length="0.0801"/>
+        <box size="0.0742 0.084 0.0635"/>
       </geometry>
     </collision>
     <collision name="left_hip_yaw_link_c1">
-      <origin xyz="-0.0013 -0.0001 -0.0412" rpy="0 0 0"/>
+      <origin xyz="-0.0804 -0.0127 -0.1786" rpy="0 -0.785398 0"/>
       <geometry>
-        <box size="0.107 0.0872 0.0828"/>
+        <box size="0.0784 0.0595 0.067"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c2">
+      <origin xyz="-0.0262 -0.0004 -0.0758" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.052 0.076 0.151"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c3">
+      <origin xyz="-0.076 -0.0363 -0.1752" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0635 0.0202 0.072"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c4">
+      <origin xyz="-0.0564 -0.0013 -0.1745" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0866 0.0502 0.0712"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c5">
+      <origin xyz="0.0437 -0.0004 -0.0118" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0162 0.076 0.023"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c6">
+      <origin xyz="-0.1054 0.0001 -0.1539" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0548 0.0352 0.0273"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c7">
+      <origin xyz="0.006 -0.0004 -0.0816" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0534 0.076 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c8">
+      <origin xyz="-0.0123 -0.0004 -0.1402" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0727 0.06 0.0272"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c9">
+      <origin xyz="0.0414 -0.0003 -0.031" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0127 0.052 0.0617"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c10">
+      <origin xyz="-0.1113 -0.0003 -0.2085" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0078 0.0346 0.0494"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c11">
+      <origin xyz="-0.0535 -0.0002 -0.0379" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.0444 0.0572"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c12">
+      <origin xyz="0.0215 -0.0004 -0.1" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0324 0.06 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c13">
+      <origin xyz="-0.0239 0.0015 -0.1709" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.05 0.0638 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c14">
+      <origin xyz="0.0314 0.0003 -0.057" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0167 0.056 0.0561"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c15">
+      <origin xyz="-0.0495 -0.0053 -0.2033" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.064 0.062 0.0121"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c16">
+      <origin xyz="-0.106 -0.0298 -0.1496" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.052 0.0251 0.0103"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c17">
+      <origin xyz="0.0015 0.0426 -0.0088" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0536 0.0019 0.0171"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c18">
+      <origin xyz="-0.0738 -0.0004 -0.1298" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0345 0.0347 0.0109"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c19">
+      <origin xyz="0.0029 -0.0432 -0.0077" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0493 0.0017 0.0149"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c20">
+      <origin xyz="0.0036 -0.0002 -0.1479" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0219 0.0511 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c21">
+      <origin xyz="0.0192 -0.0002 -0.1128" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0515 0.0129"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c22">
+      <origin xyz="-0.0303 0.0297 -0.1628" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0267 0.0122 0.0231"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c23">
+      <origin xyz="-0.0278 -0.0333 -0.1578" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0313 0.0059 0.0301"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c24">
+      <origin xyz="-0.0822 -0.0004 -0.2242" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.02 0.0346 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c25">
+      <origin xyz="0.0099 0.0315 -0.1116" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0394 0.0038 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c26">
+      <origin xyz="-0.1256 -0.0012 -0.1747" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0037 0.0324 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c27">
+      <origin xyz="0.0091 -0.0321 -0.1125" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0377 0.0036 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c28">
+      <origin xyz="0.0385 -0.0255 -0.0482" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0059 0.008 0.033"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c29">
+      <origin xyz="-0.1107 -0.0439 -0.1662" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0064 0.003 0.0219"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c30">
+      <origin xyz="-0.0431 -0.044 -0.1773" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0032 0.0246"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c31">
+      <origin xyz="-0.0758 -0.0439 -0.2125" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0207 0.0041 0.0042"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c32">
+      <origin xyz="0.0519 -0.0002 -0.0022" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0035 0.029 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c33">
+      <origin xyz="0.048 0.0007 -0.0247" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.001 0.0247 0.003"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c34">
+      <origin xyz="0.0376 -0.0394 -0.0066" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.004 0.002 0.0128"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c35">
+      <origin xyz="-0.1012 -0.0329 -0.214" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0065 0.0064 0.0055"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c36">
+      <origin xyz="0.0306 -0.0184 -0.0836" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0037 0.0141 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c37">
+      <origin xyz="-0.0609 -0.0313 -0.1332" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0174 0.0099 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c38">
+      <origin xyz="0.0302 0.0184 -0.0839" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0032 0.013 0.0048"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c39">
+      <origin xyz="0.0394 0.0337 -0.0245" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0054 0.0068"/>
+      </geometry>
+    </collision>
+    <collision name="left_hip_yaw_link_c40">
+      <origin xyz="0.038 0.0383 -0.0054" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0048 0.0087 0.0083"/>
       </geometry>
     </collision>
   </link>
   <link name="left_knee_link">
     <collision name="left_knee_link_c0">
-      <origin xyz="0.0089 0.0005 -0.2626" rpy="0.013736 0.073559 0.007647"/>
+      <origin xyz="0.0099 -0.0004 -0.1046" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0543 0.0414 0.1013"/>
+        <box size="0.0797 0.0715 0.1191"/>
       </geometry>
     </collision>
     <collision name="left_knee_link_c1">
-      <origin xyz="0.0114 0.0002 -0.0882" rpy="-0.003637 0.035263 0.007824"/>
+      <origin xyz="0.011 0.0001 -0.2147" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0976 0.0717 0.2507"/>
+        <box size="0.0622 0.052 0.0821"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c2">
+      <origin xyz="-0.0002 0.0235 -0.051" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0754 0.0251 0.1638"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c3">
+      <origin xyz="0.0439 0.0001 -0.0791" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0356 0.068 0.092"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c4">
+      <origin xyz="0.0017 0 -0.2752" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0329 0.0309 0.0437"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c5">
+      <origin xyz="0.0135 0.0003 -0.1686" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0792 0.049 0.0434"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c6">
+      <origin xyz="-0.0268 -0.0037 -0.1139" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0138 0.0576 0.1104"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c7">
+      <origin xyz="0.0603 -0.0017 -0.0127" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0483 0.0554"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c8">
+      <origin xyz="0.0095 -0.0109 -0.2854" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0468 0.0182 0.0598"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c9">
+      <origin xyz="0.0095 0.011 -0.2854" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0469 0.0179 0.0598"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c10">
+      <origin xyz="0.053 -0.0002 -0.1409" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0068 0.0591 0.0316"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c11">
+      <origin xyz="0 0.0248 0.0355" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.051 0.0187 0.0096"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c12">
+      <origin xyz="0.0417 0.0252 -0.0152" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0194 0.0597"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c13">
+      <origin xyz="0.0104 0.0289 -0.1741" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0453 0.0057 0.0422"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c14">
+      <origin xyz="-0.0331 -0.0123 -0.1097" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0069 0.0371 0.0552"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c15">
+      <origin xyz="0.0126 -0.0289 -0.1703" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0538 0.006 0.0423"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c16">
+      <origin xyz="-0.0389 0.0235 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0161 0.0254"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c17">
+      <origin xyz="-0.0327 -0.0338 -0.0742" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0061 0.0029 0.0377"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c18">
+      <origin xyz="0.0624 0.0001 0.0161" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0036 0.0274 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c19">
+      <origin xyz="0.0436 0.0113 -0.1891" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0035 0.0148 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c20">
+      <origin xyz="0.0493 -0.0304 -0.0369" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0307 0.0091 0.0098"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c21">
+      <origin xyz="-0.0299 0.0058 -0.1714" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0079 0.0165 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c22">
+      <origin xyz="0.0498 0.0203 -0.0191" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0228 0.012 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="left_knee_link_c23">
+      <origin xyz="0.0432 -0.0126 -0.1912" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0104 0.0117"/>
       </geometry>
     </collision>
   </link>
@@ -74,51 +944,759 @@
   <link name="left_ankle_roll_link"/>
   <link name="right_hip_pitch_link">
     <collision name="right_hip_pitch_link_c0">
-      <origin xyz="-0.0024 -0.0494 -0.0254" rpy="0 -0.174904 0"/>
+      <origin xyz="0.0012 -0.0183 -0.0014" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0721 0.1009 0.1113"/>
+        <box size="0.0585 0.0227 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c1">
+      <origin xyz="0.0036 -0.052 -0.0592" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0738 0.042 0.0278"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c2">
+      <origin xyz="-0.0013 -0.053 -0.0308" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.076 0.092 0.0435"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c3">
+      <origin xyz="0.0021 -0.0154 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.0312 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c4">
+      <origin xyz="0.0024 -0.0509 -0.0764" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0642 0.0454 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c5">
+      <origin xyz="0.0104 -0.0035 -0.0293" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0514 0.0074 0.0485"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c6">
+      <origin xyz="0.0034 -0.0464 0.0186" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0456 0.0345 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c7">
+      <origin xyz="-0.006 -0.0506 -0.0035" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.073 0.0472 0.0289"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c8">
+      <origin xyz="0.0059 -0.0763 0.0034" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0491 0.0205 0.0446"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c9">
+      <origin xyz="-0.0213 -0.0055 -0.0031" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0167 0.0115 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c10">
+      <origin xyz="0.0031 -0.0794 -0.0587" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.073 0.0319 0.0216"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c11">
+      <origin xyz="0.0032 -0.0228 -0.0581" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0731 0.0232 0.032"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c12">
+      <origin xyz="0.012 -0.0352 0.0293" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0337 0.0219 0.0047"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c13">
+      <origin xyz="0.021 -0.0034 0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0161 0.0072 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c14">
+      <origin xyz="-0.0298 -0.0769 -0.0081" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0228 0.0175 0.0218"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c15">
+      <origin xyz="-0.0343 -0.0252 -0.0091" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0131 0.0174 0.014"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c16">
+      <origin xyz="0.0134 -0.0103 0.0361" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0165 0.01 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c17">
+      <origin xyz="-0.0197 -0.0407 0.0184" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0012 0.0194 0.0082"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_pitch_link_c18">
+      <origin xyz="0.0366 -0.051 -0.0738" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0048 0.0238 0.0016"/>
       </geometry>
     </collision>
   </link>
   <link name="right_hip_roll_link">
     <collision name="right_hip_roll_link_c0">
-      <origin xyz="-0.0005 0.0009 -0.0935" rpy="0 0 0"/>
+      <origin xyz="0.0393 0.0011 -0.0934" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0518 0.0931 0.0614"/>
+        <box size="0.0782 0.068 0.0616"/>
       </geometry>
     </collision>
     <collision name="right_hip_roll_link_c1">
-      <origin xyz="0.0529 0.0002 -0.0406" rpy="0 0 0"/>
+      <origin xyz="0.0254 -0.0009 -0.1072" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0548 0.0979 0.1672"/>
+        <box size="0.0833 0.088 0.0342"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c2">
+      <origin xyz="0.0501 -0.0009 -0.0441" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0353 0.096 0.0919"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c3">
+      <origin xyz="0.0678 0.0011 -0.0066" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0157 0.056 0.0615"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c4">
+      <origin xyz="0.0305 0.041 -0.0971" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0617 0.0122 0.054"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c5">
+      <origin xyz="0.0738 -0.0025 -0.0653" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0117 0.0649 0.1024"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c6">
+      <origin xyz="-0.0202 -0.0004 -0.1099" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0083 0.0711 0.0284"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c7">
+      <origin xyz="0.0291 -0.0428 -0.0927" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0534 0.0115 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c8">
+      <origin xyz="0.0425 -0.0047 0.0198" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0184 0.052 0.0362"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c9">
+      <origin xyz="0.0422 0.0479 -0.0446" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0267 0.0029 0.0843"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c10">
+      <origin xyz="-0.0093 0 -0.0775" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0195 0.0475 0.0093"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c11">
+      <origin xyz="0.0567 0.0011 0.0197" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0283 0.0484 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c12">
+      <origin xyz="0.0424 0.0003 0.0393" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0122 0.0344 0.0202"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c13">
+      <origin xyz="0.0691 0.0369 -0.0671" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.02 0.0057 0.114"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c14">
+      <origin xyz="0.0512 -0.0323 0.0222" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.033 0.0082 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c15">
+      <origin xyz="0.0505 0.0252 0.0138" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0344 0.0417 0.0225"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c16">
+      <origin xyz="0.0799 0.0001 -0.0765" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0009 0.0238 0.0421"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c17">
+      <origin xyz="-0.0253 0.0001 -0.1157" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0025 0.0444 0.0169"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c18">
+      <origin xyz="0.0008 -0.0312 -0.0815" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0276 0.0129 0.0173"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c19">
+      <origin xyz="0.0411 0.0292 0.0315" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0127 0.0336 0.0079"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c20">
+      <origin xyz="0.0686 -0.0361 -0.0662" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0071 0.0092 0.1119"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c21">
+      <origin xyz="0.0534 -0.0283 0.0089" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0363 0.0166 0.031"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c22">
+      <origin xyz="-0.0059 -0.0001 -0.0861" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0186 0.0417 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c23">
+      <origin xyz="0.0284 0.0398 -0.0741" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0118 0.0131 0.024"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c24">
+      <origin xyz="0.0482 -0.0435 0.0064" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0269 0.0067 0.0103"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c25">
+      <origin xyz="-0.0018 0.0257 -0.0815" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0157 0.0185 0.0173"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c26">
+      <origin xyz="0.0222 -0.0359 -0.07" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0209 0.0061 0.0149"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c27">
+      <origin xyz="0.0467 0.0337 0.024" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.024 0.0343 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c28">
+      <origin xyz="0.0661 0.0001 0.0303" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0071 0.0314 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c29">
+      <origin xyz="0.0408 -0.0358 0.0273" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0122 0.004 0.0176"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c30">
+      <origin xyz="0.0411 -0.0207 0.0394" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0128 0.0077 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c31">
+      <origin xyz="0.069 0.0314 0.0122" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0031 0.0245 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c32">
+      <origin xyz="-0.0027 0.0388 -0.0968" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0052 0.0101 0.0187"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c33">
+      <origin xyz="0 -0.0397 -0.0879" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0107 0.0101 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c34">
+      <origin xyz="0.0269 0.0474 -0.0752" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0194 0.0025 0.0152"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c35">
+      <origin xyz="0.0529 0.0007 0.0378" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0034 0.0207 0.0025"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c36">
+      <origin xyz="0.0472 0.0449 0.0034" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0249 0.0036 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c37">
+      <origin xyz="0.0173 0.0364 -0.0664" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0122 0.0027 0.0076"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c38">
+      <origin xyz="-0.0168 0.0357 -0.1151" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0016 0.0013 0.018"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c39">
+      <origin xyz="0.0691 -0.0348 -0.1231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0046 0.0038 0.002"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_roll_link_c40">
+      <origin xyz="0.0262 -0.0448 -0.0617" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0215 0.0079 0.004"/>
       </geometry>
     </collision>
   </link>
   <link name="right_hip_yaw_link">
     <collision name="right_hip_yaw_link_c0">
-      <origin xyz="-0.0508 0.0039 -0.1527" rpy="0.156532 0.803358 0.066602"/>
+      <origin xyz="-0.0013 0.0004 -0.0315" rpy="0 0 0"/>
       <geometry>
-        <capsule radius="0.0527" length="0.0801"/>
+        <box size="0.0742 0.084 0.0635"/>
       </geometry>
     </collision>
     <collision name="right_hip_yaw_link_c1">
-      <origin xyz="-0.0013 0.0001 -0.0412" rpy="0 0 0"/>
+      <origin xyz="-0.0804 0.0127 -0.1786" rpy="0 -0.785398 0"/>
       <geometry>
-        <box size="0.107 0.0872 0.0828"/>
+        <box size="0.0784 0.0595 0.067"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c2">
+      <origin xyz="-0.0262 0.0004 -0.0758" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.052 0.076 0.151"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c3">
+      <origin xyz="-0.076 0.0363 -0.1752" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0635 0.0202 0.072"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c4">
+      <origin xyz="-0.0564 0.0013 -0.1745" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0866 0.0502 0.0712"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c5">
+      <origin xyz="0.0437 0.0004 -0.0118" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0162 0.076 0.023"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c6">
+      <origin xyz="-0.1054 -0.0001 -0.1539" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0548 0.0352 0.0273"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c7">
+      <origin xyz="0.006 0.0004 -0.0816" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0534 0.076 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c8">
+      <origin xyz="-0.0123 0.0004 -0.1402" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0727 0.06 0.0272"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c9">
+      <origin xyz="0.0414 0.0003 -0.031" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0127 0.052 0.0617"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c10">
+      <origin xyz="-0.1113 0.0003 -0.2085" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0078 0.0346 0.0494"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c11">
+      <origin xyz="-0.0535 0.0002 -0.0379" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.0444 0.0572"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c12">
+      <origin xyz="0.0215 0.0004 -0.1" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0324 0.06 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c13">
+      <origin xyz="-0.0239 -0.0015 -0.1709" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.05 0.0638 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c14">
+      <origin xyz="0.0314 -0.0003 -0.057" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0167 0.056 0.0561"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c15">
+      <origin xyz="-0.0495 0.0053 -0.2033" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.064 0.062 0.0121"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c16">
+      <origin xyz="-0.106 0.0298 -0.1496" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.052 0.0251 0.0103"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c17">
+      <origin xyz="0.0015 -0.0426 -0.0088" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0536 0.0019 0.0171"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c18">
+      <origin xyz="-0.0738 0.0004 -0.1298" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0345 0.0347 0.0109"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c19">
+      <origin xyz="0.0029 0.0432 -0.0077" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0493 0.0017 0.0149"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c20">
+      <origin xyz="0.0036 0.0002 -0.1479" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0219 0.0511 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c21">
+      <origin xyz="0.0192 0.0002 -0.1128" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0515 0.0129"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c22">
+      <origin xyz="-0.0303 -0.0297 -0.1628" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0267 0.0122 0.0231"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c23">
+      <origin xyz="-0.0278 0.0333 -0.1578" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0313 0.0059 0.0301"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c24">
+      <origin xyz="-0.0822 0.0004 -0.2242" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.02 0.0346 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c25">
+      <origin xyz="0.0099 -0.0315 -0.1116" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0394 0.0038 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c26">
+      <origin xyz="-0.1256 0.0012 -0.1747" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0037 0.0324 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c27">
+      <origin xyz="0.0091 0.0321 -0.1125" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0377 0.0036 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c28">
+      <origin xyz="0.0385 0.0255 -0.0482" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0059 0.008 0.033"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c29">
+      <origin xyz="-0.1107 0.0439 -0.1662" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0064 0.003 0.0219"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c30">
+      <origin xyz="-0.0431 0.044 -0.1773" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0032 0.0246"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c31">
+      <origin xyz="-0.0758 0.0439 -0.2125" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0207 0.0041 0.0042"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c32">
+      <origin xyz="0.0519 0.0002 -0.0022" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0035 0.029 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c33">
+      <origin xyz="0.048 -0.0007 -0.0247" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.001 0.0247 0.003"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c34">
+      <origin xyz="0.0376 0.0394 -0.0066" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.004 0.002 0.0128"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c35">
+      <origin xyz="-0.1012 0.0329 -0.214" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0065 0.0064 0.0055"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c36">
+      <origin xyz="0.0306 0.0184 -0.0836" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0037 0.0141 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c37">
+      <origin xyz="-0.0609 0.0313 -0.1332" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0174 0.0099 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c38">
+      <origin xyz="0.0302 -0.0184 -0.0839" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0032 0.013 0.0048"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c39">
+      <origin xyz="0.0394 -0.0337 -0.0245" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0054 0.0068"/>
+      </geometry>
+    </collision>
+    <collision name="right_hip_yaw_link_c40">
+      <origin xyz="0.038 -0.0383 -0.0054" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0048 0.0087 0.0083"/>
       </geometry>
     </collision>
   </link>
   <link name="right_knee_link">
     <collision name="right_knee_link_c0">
-      <origin xyz="0.0089 -0.0005 -0.2626" rpy="-0.013736 0.073559 -0.007647"/>
+      <origin xyz="0.0099 0.0004 -0.1046" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0543 0.0414 0.1013"/>
+        <box size="0.0797 0.0715 0.1191"/>
       </geometry>
     </collision>
     <collision name="right_knee_link_c1">
-      <origin xyz="0.0114 -0.0002 -0.0882" rpy="0.003637 0.035263 -0.007824"/>
+      <origin xyz="0.011 -0.0001 -0.2147" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0976 0.0717 0.2507"/>
+        <box size="0.0622 0.052 0.0821"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c2">
+      <origin xyz="-0.0002 -0.0235 -0.051" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0754 0.0251 0.1638"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c3">
+      <origin xyz="0.0439 -0.0001 -0.0791" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0356 0.068 0.092"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c4">
+      <origin xyz="0.0017 0 -0.2752" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0329 0.0309 0.0437"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c5">
+      <origin xyz="0.0135 -0.0003 -0.1686" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0792 0.049 0.0434"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c6">
+      <origin xyz="-0.0268 0.0037 -0.1139" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0138 0.0576 0.1104"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c7">
+      <origin xyz="0.0603 0.0017 -0.0127" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0483 0.0554"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c8">
+      <origin xyz="0.0095 0.0109 -0.2854" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0468 0.0182 0.0598"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c9">
+      <origin xyz="0.0095 -0.011 -0.2854" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0469 0.0179 0.0598"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c10">
+      <origin xyz="0.053 0.0002 -0.1409" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0068 0.0591 0.0316"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c11">
+      <origin xyz="0 -0.0248 0.0355" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.051 0.0187 0.0096"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c12">
+      <origin xyz="0.0417 -0.0252 -0.0152" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0194 0.0597"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c13">
+      <origin xyz="0.0104 -0.0289 -0.1741" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0453 0.0057 0.0422"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c14">
+      <origin xyz="-0.0331 0.0123 -0.1097" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0069 0.0371 0.0552"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c15">
+      <origin xyz="0.0126 0.0289 -0.1703" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0538 0.006 0.0423"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c16">
+      <origin xyz="-0.0389 -0.0235 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0161 0.0254"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c17">
+      <origin xyz="-0.0327 0.0338 -0.0742" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0061 0.0029 0.0377"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c18">
+      <origin xyz="0.0624 -0.0001 0.0161" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0036 0.0274 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c19">
+      <origin xyz="0.0436 -0.0113 -0.1891" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0035 0.0148 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c20">
+      <origin xyz="0.0493 0.0304 -0.0369" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0307 0.0091 0.0098"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c21">
+      <origin xyz="-0.0299 -0.0058 -0.1714" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0079 0.0165 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c22">
+      <origin xyz="0.0498 -0.0203 -0.0191" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0228 0.012 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="right_knee_link_c23">
+      <origin xyz="0.0432 0.0126 -0.1912" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0104 0.0117"/>
       </geometry>
     </collision>
   </link>
@@ -126,33 +1704,1947 @@
   <link name="right_ankle_roll_link"/>
   <link name="waist_yaw_link">
     <collision name="waist_yaw_link_c0">
-      <origin xyz="0.0049 0 0.0248" rpy="0 0.027262 0"/>
+      <origin xyz="0.0109 0 0.0167" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0472" length="0.0515"/>
+        <box size="0.0633 0.06 0.0342"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c1">
+      <origin xyz="-0.0258 0 0.0137" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0326 0.052 0.0272"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c2">
+      <origin xyz="0.028 0 0.0195" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0354 0.083 0.0234"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c3">
+      <origin xyz="-0.003 -0.0362 0.0093" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.045 0.0129 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c4">
+      <origin xyz="-0.003 0.0362 0.0093" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.045 0.0129 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c5">
+      <origin xyz="0.0134 0 0.0408" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.016 0.036 0.0278"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c6">
+      <origin xyz="-0.0175 0 0.044" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0053 0.0214 0.0205"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c7">
+      <origin xyz="0.0196 -0.0299 0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0242 0.0238 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c8">
+      <origin xyz="0.0196 0.0299 0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0242 0.0238 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c9">
+      <origin xyz="-0.0271 -0.03 0.0093" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0133 0.008 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c10">
+      <origin xyz="-0.0271 0.03 0.0093" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0133 0.008 0.0125"/>
+      </geometry>
+    </collision>
+    <collision name="waist_yaw_link_c11">
+      <origin xyz="-0.0405 0 0.0052" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0045 0.0346 0.0043"/>
       </geometry>
     </collision>
   </link>
   <link name="waist_roll_link"/>
   <link name="torso_link">
     <collision name="torso_link_c0">
-      <origin xyz="0.0051 0 0.1567" rpy="0 0.009214 0"/>
+      <origin xyz="0.0015 0 0.1814" rpy="0 -0.785398 0"/>
       <geometry>
-        <box size="0.1461 0.2065 0.3093"/>
+        <box size="0.099 0.1956 0.076"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c1">
+      <origin xyz="0.0016 0 0.1137" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0897 0.2 0.068"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c2">
+      <origin xyz="-0.0607 0 0.1837" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0158 0.144 0.1589"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c3">
+      <origin xyz="0.0047 0 0.234" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0846 0.192 0.0896"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c4">
+      <origin xyz="-0.0226 0 0.048" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0363 0.137 0.0814"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c5">
+      <origin xyz="0.0713 0 0.0892" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0082 0.08 0.1002"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c6">
+      <origin xyz="-0.0467 0 0.0249" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.02 0.128 0.0437"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c7">
+      <origin xyz="0.0757 0 0.1829" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0155 0.0914 0.0877"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c8">
+      <origin xyz="0.0501 0 0.1516" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0345 0.16 0.0351"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c9">
+      <origin xyz="0.0295 0 0.0791" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0442 0.1864 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c10">
+      <origin xyz="0.0008 0 0.2309" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.12 0.1974 0.0502"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c11">
+      <origin xyz="-0.0467 0 0.2773" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0385 0.168 0.0081"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c12">
+      <origin xyz="0.0574 0 0.1174" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.028 0.1464 0.0607"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c13">
+      <origin xyz="-0.0537 0 0.1148" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0139 0.1793 0.0707"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c14">
+      <origin xyz="-0.0145 0.044 0.0327" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0677 0.064 0.0432"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c15">
+      <origin xyz="-0.0145 -0.044 0.0327" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0677 0.064 0.0432"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c16">
+      <origin xyz="0.0502 0 0.2746" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0119 0.1272 0.0373"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c17">
+      <origin xyz="0.0594 0 0.0445" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.016 0.096 0.0886"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c18">
+      <origin xyz="0.0637 0 0.238" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.021 0.136 0.0201"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c19">
+      <origin xyz="-0.0335 0 0.2682" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0679 0.1827 0.0131"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c20">
+      <origin xyz="0.0036 0.1 0.2188" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.1034 0.008 0.0875"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c21">
+      <origin xyz="0.0036 -0.1 0.2188" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.1034 0.008 0.0875"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c22">
+      <origin xyz="0.0634 -0.0701 0.1951" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.016 0.0358 0.08"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c23">
+      <origin xyz="0.0634 0.0701 0.1951" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.016 0.0358 0.08"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c24">
+      <origin xyz="-0.0367 0 0.1404" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.035 0.1992 0.024"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c25">
+      <origin xyz="0.0013 0.0863 0.0602" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0903 0.0115 0.0219"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c26">
+      <origin xyz="0.0013 -0.0863 0.0602" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0903 0.0115 0.0219"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c27">
+      <origin xyz="-0.0208 0 0.0601" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.04 0.16 0.0879"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c28">
+      <origin xyz="0.0019 -0.064 0.0166" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.091 0.016 0.029"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c29">
+      <origin xyz="0.0019 0.064 0.0166" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.091 0.016 0.029"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c30">
+      <origin xyz="0.0483 -0.0899 0.1689" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0221 0.0198 0.0822"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c31">
+      <origin xyz="0.0483 0.0899 0.1689" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0221 0.0198 0.0822"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c32">
+      <origin xyz="0.0032 -0.0723 0.3006" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0224 0.0084 0.022"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c33">
+      <origin xyz="0.0032 0.0723 0.3006" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0224 0.0084 0.022"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c34">
+      <origin xyz="0.0715 -0.0473 0.1929" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0158 0.0414 0.0837"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c35">
+      <origin xyz="0.0715 0.0473 0.1929" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0158 0.0414 0.0837"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c36">
+      <origin xyz="-0.0517 0 0.2823" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0216 0.135 0.0066"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c37">
+      <origin xyz="0.0532 0.066 0.0431" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0195 0.0121 0.04"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c38">
+      <origin xyz="0.0532 -0.066 0.0431" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0195 0.0121 0.04"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c39">
+      <origin xyz="0.0552 0 0.0118" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0135 0.12 0.0151"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c40">
+      <origin xyz="0.0148 0 0.2909" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0233 0.088 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c41">
+      <origin xyz="0.0576 0.0699 0.0996" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0177 0.0202 0.0789"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c42">
+      <origin xyz="0.0576 -0.0699 0.0996" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0177 0.0202 0.0789"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c43">
+      <origin xyz="0.0375 -0.0738 0.0396" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0433 0.0117 0.0236"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c44">
+      <origin xyz="0.0375 0.0738 0.0396" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0433 0.0117 0.0236"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c45">
+      <origin xyz="-0.0546 -0.0772 0.2144" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.02 0.0296 0.0626"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c46">
+      <origin xyz="-0.0546 0.0772 0.2144" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.02 0.0296 0.0626"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c47">
+      <origin xyz="0.0114 0 0.0614" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0161 0.128 0.0195"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c48">
+      <origin xyz="0.0426 0.0737 0.0953" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0332 0.0438 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c49">
+      <origin xyz="0.0426 -0.0737 0.0953" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0332 0.0438 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c50">
+      <origin xyz="-0.0553 0 0.0496" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0053 0.128 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c51">
+      <origin xyz="0.0454 -0.061 0.2763" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0077 0.054 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c52">
+      <origin xyz="0.0454 0.061 0.2763" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0077 0.054 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c53">
+      <origin xyz="0.0619 0 0.2534" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0191 0.112 0.0176"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c54">
+      <origin xyz="-0.0358 -0.088 0.1041" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0337 0.016 0.0777"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c55">
+      <origin xyz="-0.0358 0.088 0.1041" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0337 0.016 0.0777"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c56">
+      <origin xyz="0 0.0173 0.0025" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0185 0.0135 0.023"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c57">
+      <origin xyz="0 -0.0173 0.0025" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0185 0.0135 0.023"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c58">
+      <origin xyz="-0.048 0 0.0017" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0081 0.12 0.0032"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c59">
+      <origin xyz="0.0013 -0.0759 0.2895" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0454 0.0322 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c60">
+      <origin xyz="0.0013 0.0759 0.2895" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0454 0.0322 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c61">
+      <origin xyz="0.0081 0 0.3068" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0147 0.0844 0.0072"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c62">
+      <origin xyz="-0.0526 -0.0743 0.17" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.016 0.0434 0.0532"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c63">
+      <origin xyz="-0.0526 0.0743 0.17" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.016 0.0434 0.0532"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c64">
+      <origin xyz="-0.0329 0.095 0.2667" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0381 0.0072 0.0174"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c65">
+      <origin xyz="-0.0329 -0.095 0.2667" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0381 0.0072 0.0174"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c66">
+      <origin xyz="0.0121 -0.0074 0.0187" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0199 0.0388 0.0092"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c67">
+      <origin xyz="0.0121 0.0074 0.0187" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0199 0.0388 0.0092"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c68">
+      <origin xyz="-0.0204 0.0709 0.0571" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0635 0.0263 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c69">
+      <origin xyz="-0.0204 -0.0709 0.0571" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0635 0.0263 0.028"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c70">
+      <origin xyz="-0.036 0 0.2718" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0503 0.184 0.0153"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c71">
+      <origin xyz="0.0581 -0.0742 0.2489" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0107 0.0357 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c72">
+      <origin xyz="0.0581 0.0742 0.2489" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0107 0.0357 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c73">
+      <origin xyz="0.0203 0 0.3037" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0099 0.072 0.0124"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c74">
+      <origin xyz="0.0762 0 0.1308" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0131 0.0477 0.0106"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c75">
+      <origin xyz="0.0039 -0.106 0.2235" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.048 0.004 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c76">
+      <origin xyz="0.0039 0.106 0.2235" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.048 0.004 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c77">
+      <origin xyz="0.0563 0.0857 0.1289" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0139 0.0115 0.0512"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c78">
+      <origin xyz="0.0563 -0.0857 0.1289" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0139 0.0115 0.0512"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c79">
+      <origin xyz="0.0474 0.08 0.0724" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.024 0.016 0.0409"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c80">
+      <origin xyz="0.0474 -0.08 0.0724" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.024 0.016 0.0409"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c81">
+      <origin xyz="-0.0595 0 0.2686" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0046 0.1094 0.0111"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c82">
+      <origin xyz="0.0133 -0.051 0.2941" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0358 0.018 0.01"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c83">
+      <origin xyz="0.0133 0.051 0.2941" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0358 0.018 0.01"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c84">
+      <origin xyz="-0.0197 0.0952 0.1616" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0543 0.0119 0.0273"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c85">
+      <origin xyz="-0.0197 -0.0952 0.1616" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0543 0.0119 0.0273"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c86">
+      <origin xyz="0.0484 -0.0595 0.0211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0135 0.0147 0.038"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c87">
+      <origin xyz="0.0484 0.0595 0.0211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0135 0.0147 0.038"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c88">
+      <origin xyz="0.0561 0.0841 0.2073" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0164 0.0234 0.0637"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c89">
+      <origin xyz="0.0561 -0.0841 0.2073" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0164 0.0234 0.0637"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c90">
+      <origin xyz="0.0587 0.047 0.0591" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0227 0.026 0.056"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c91">
+      <origin xyz="0.0587 -0.047 0.0591" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0227 0.026 0.056"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c92">
+      <origin xyz="0.07 0 0.2245" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0243 0.0628 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c93">
+      <origin xyz="0.053 -0.0005 0.2803" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0063 0.0565 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c94">
+      <origin xyz="0.053 0.0005 0.2803" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0063 0.0565 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c95">
+      <origin xyz="0.0572 -0.0423 0.1835" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0274 0.0595 0.0399"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c96">
+      <origin xyz="0.0572 0.0423 0.1835" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0274 0.0595 0.0399"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c97">
+      <origin xyz="0.0731 0.0496 0.1276" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0192 0.047"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c98">
+      <origin xyz="0.0731 -0.0496 0.1276" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0192 0.047"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c99">
+      <origin xyz="0.0266 -0.0952 0.1589" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0295 0.0113 0.0324"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c100">
+      <origin xyz="0.0266 0.0952 0.1589" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0295 0.0113 0.0324"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c101">
+      <origin xyz="-0.0516 0.0679 0.0393" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0099 0.0079 0.0155"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c102">
+      <origin xyz="-0.0516 -0.0679 0.0393" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0099 0.0079 0.0155"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c103">
+      <origin xyz="0.029 -0.0906 0.0794" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0412 0.0133 0.0197"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c104">
+      <origin xyz="0.029 0.0906 0.0794" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0412 0.0133 0.0197"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c105">
+      <origin xyz="0.03 -0.08 0.0511" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0405 0.008 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c106">
+      <origin xyz="0.03 0.08 0.0511" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0405 0.008 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c107">
+      <origin xyz="0.0549 0.047 0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0171 0.042 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c108">
+      <origin xyz="0.0549 -0.047 0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0171 0.042 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c109">
+      <origin xyz="-0.0543 0.0739 0.0632" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0047 0.0199 0.0316"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c110">
+      <origin xyz="-0.0543 -0.0739 0.0632" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0047 0.0199 0.0316"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c111">
+      <origin xyz="0.0273 0.055 0.0149" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.028 0.006 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c112">
+      <origin xyz="0.0273 -0.055 0.0149" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.028 0.006 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c113">
+      <origin xyz="0.0413 0 0.0699" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0137 0.0069 0.0138"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c114">
+      <origin xyz="0.0676 0 0.036" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0052 0.0283 0.0047"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c115">
+      <origin xyz="0.0834 0 0.1771" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0041 0.017 0.0041"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c116">
+      <origin xyz="-0.0489 -0.0951 0.233" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0105 0.0062 0.0418"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c117">
+      <origin xyz="-0.0489 0.0951 0.233" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0105 0.0062 0.0418"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c118">
+      <origin xyz="-0.0314 0.0086 0.0287" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0095 0.0065 0.0112"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c119">
+      <origin xyz="-0.0314 -0.0086 0.0287" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0095 0.0065 0.0112"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c120">
+      <origin xyz="0.002 0.0261 0.01" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0108 0.0043 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c121">
+      <origin xyz="0.002 -0.0261 0.01" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0108 0.0043 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c122">
+      <origin xyz="-0.0358 0.0777 0.0394" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0183 0.0034 0.0074"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c123">
+      <origin xyz="-0.0358 -0.0777 0.0394" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0183 0.0034 0.0074"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c124">
+      <origin xyz="-0.0611 0.0742 0.1691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0015 0.0045 0.0277"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c125">
+      <origin xyz="-0.0611 -0.0742 0.1691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0015 0.0045 0.0277"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c126">
+      <origin xyz="0.0754 -0.0292 0.1351" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0058 0.0098 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c127">
+      <origin xyz="0.0754 0.0292 0.1351" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0058 0.0098 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c128">
+      <origin xyz="0.0606 0.0717 0.241" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0173 0.0074 0.0119"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c129">
+      <origin xyz="0.0606 -0.0717 0.241" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0173 0.0074 0.0119"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c130">
+      <origin xyz="-0.0454 0.0869 0.0611" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0079 0.0059 0.0108"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c131">
+      <origin xyz="-0.0454 -0.0869 0.0611" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0079 0.0059 0.0108"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c132">
+      <origin xyz="-0.0163 0.093 0.2823" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0124 0.002 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c133">
+      <origin xyz="-0.0163 -0.093 0.2823" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0124 0.002 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c134">
+      <origin xyz="0.0023 0.0465 0.3005" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0031 0.005 0.0029"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c135">
+      <origin xyz="0.0023 -0.0465 0.3005" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0031 0.005 0.0029"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c136">
+      <origin xyz="0.0245 0 0.0703" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0106 0.0061 0.0014"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c137">
+      <origin xyz="-0.0044 0.0722 0.3086" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0048 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c138">
+      <origin xyz="-0.0044 -0.0722 0.3086" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0027 0.0048 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c139">
+      <origin xyz="-0.0037 -0.0928 0.0675" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0301 0.0016 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c140">
+      <origin xyz="-0.0037 0.0928 0.0675" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0301 0.0016 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c141">
+      <origin xyz="0.0575 0.071 0.2611" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.014 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c142">
+      <origin xyz="0.0575 -0.071 0.2611" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.014 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c143">
+      <origin xyz="-0.0507 0.066 0.0241" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0044 0.004 0.0141"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c144">
+      <origin xyz="-0.0507 -0.066 0.0241" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0044 0.004 0.0141"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c145">
+      <origin xyz="0.0754 0 0.1204" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0029 0.0211 0.0029"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c146">
+      <origin xyz="0.044 -0.0894 0.2729" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0076 0.0029 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c147">
+      <origin xyz="0.044 0.0894 0.2729" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0076 0.0029 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c148">
+      <origin xyz="-0.0294 0.0649 0.2905" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.0061 0.0041"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c149">
+      <origin xyz="-0.0294 -0.0649 0.2905" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.0061 0.0041"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c150">
+      <origin xyz="-0.0607 -0.016 0.1031" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0018 0.024 0.0019"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c151">
+      <origin xyz="-0.0607 0.016 0.1031" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0018 0.024 0.0019"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c152">
+      <origin xyz="0.0716 -0.0687 0.2208" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0017 0.0015 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c153">
+      <origin xyz="0.0716 0.0687 0.2208" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0017 0.0015 0.0024"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c154">
+      <origin xyz="0.0543 -0.0851 0.0929" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0137 0.0102 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c155">
+      <origin xyz="0.0543 0.0851 0.0929" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0137 0.0102 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c156">
+      <origin xyz="0.0359 -0.066 0.0379" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0234 0.004 0.0156"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c157">
+      <origin xyz="0.0359 0.066 0.0379" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0234 0.004 0.0156"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c158">
+      <origin xyz="-0.0134 -0.054 0.0091" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c159">
+      <origin xyz="-0.0134 0.054 0.0091" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c160">
+      <origin xyz="0.0408 -0.0904 0.0698" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0163 0.0048 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c161">
+      <origin xyz="0.0408 0.0904 0.0698" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0163 0.0048 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c162">
+      <origin xyz="0.0294 0.0721 0.2879" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.0054 0.0016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c163">
+      <origin xyz="0.0294 -0.0721 0.2879" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.003 0.0054 0.0016"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c164">
+      <origin xyz="0.0458 0.0724 0.0309" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0128 0.0008 0.0124"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c165">
+      <origin xyz="0.0458 -0.0724 0.0309" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0128 0.0008 0.0124"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c166">
+      <origin xyz="0.0442 -0.0677 0.0671" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0096 0.0075 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c167">
+      <origin xyz="0.0442 0.0677 0.0671" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0096 0.0075 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c168">
+      <origin xyz="0.051 0 0.1766" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0011 0.0103 0.001"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c169">
+      <origin xyz="0.0714 0.0701 0.1952" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0097 0.0029 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c170">
+      <origin xyz="0.0714 -0.0701 0.1952" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0097 0.0029 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c171">
+      <origin xyz="-0.053 -0.0847 0.0774" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0011 0.0015 0.0014"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c172">
+      <origin xyz="-0.053 0.0847 0.0774" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0011 0.0015 0.0014"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c173">
+      <origin xyz="0.0006 -0.001 0.0091" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0137 0.01 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c174">
+      <origin xyz="0.0006 0.001 0.0091" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0137 0.01 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c175">
+      <origin xyz="0.0054 -0.064 0.3011" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0154 0.008 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c176">
+      <origin xyz="0.0054 0.064 0.3011" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0154 0.008 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c177">
+      <origin xyz="-0.0434 -0.024 0.1211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.016 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c178">
+      <origin xyz="-0.0434 0.024 0.1211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.016 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c179">
+      <origin xyz="0.0303 -0.06 0.2881" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0031 0.0077 0.0021"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c180">
+      <origin xyz="0.0303 0.06 0.2881" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0031 0.0077 0.0021"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c181">
+      <origin xyz="0.0552 -0.094 0.2451" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c182">
+      <origin xyz="0.0552 0.094 0.2451" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c183">
+      <origin xyz="0.0291 0.086 0.1535" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0027 0.004 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c184">
+      <origin xyz="0.0291 -0.086 0.1535" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0027 0.004 0.0026"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c185">
+      <origin xyz="-0.0585 0.076 0.2545" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0036 0.008 0.0062"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c186">
+      <origin xyz="-0.0585 -0.076 0.2545" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0036 0.008 0.0062"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c187">
+      <origin xyz="-0.0444 0.0648 0.0086" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0021 0.0017 0.0025"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c188">
+      <origin xyz="-0.0444 -0.0648 0.0086" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0021 0.0017 0.0025"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c189">
+      <origin xyz="-0.0434 -0.072 0.1531" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.016 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c190">
+      <origin xyz="-0.0434 0.072 0.1531" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.016 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c191">
+      <origin xyz="0.0159 -0.0924 0.2844" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.0009 0.0021"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c192">
+      <origin xyz="0.0159 0.0924 0.2844" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.0009 0.0021"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c193">
+      <origin xyz="0.0326 -0.0452 0.2911" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0021 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c194">
+      <origin xyz="0.0326 0.0452 0.2911" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0021 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c195">
+      <origin xyz="-0.0418 -0.0964 0.1193" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0021 0.0009 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c196">
+      <origin xyz="-0.0418 0.0964 0.1193" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0021 0.0009 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c197">
+      <origin xyz="0.0093 -0.1002 0.1636" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0004 0.0038"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c198">
+      <origin xyz="0.0093 0.1002 0.1636" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0004 0.0038"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c199">
+      <origin xyz="-0.0434 -0.068 0.1211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.008 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c200">
+      <origin xyz="-0.0434 0.068 0.1211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.008 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c201">
+      <origin xyz="0.0535 -0.0498 0.0024" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0013 0.0036 0.0011"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c202">
+      <origin xyz="0.0535 0.0498 0.0024" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0013 0.0036 0.0011"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c203">
+      <origin xyz="0.0633 -0.0511 0.222" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0006 0.0019 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c204">
+      <origin xyz="0.0633 0.0511 0.222" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0006 0.0019 0.0031"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c205">
+      <origin xyz="0.0634 -0.0613 0.0549" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0012 0.0027 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c206">
+      <origin xyz="0.0634 0.0613 0.0549" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0012 0.0027 0.007"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c207">
+      <origin xyz="-0.0434 0 0.1211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.008 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c208">
+      <origin xyz="0.0126 -0.066 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c209">
+      <origin xyz="0.0126 0.066 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c210">
+      <origin xyz="0.0206 -0.01 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c211">
+      <origin xyz="0.0206 0.01 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c212">
+      <origin xyz="0.0246 0.062 0.0331" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c213">
+      <origin xyz="0.0246 -0.062 0.0331" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c214">
+      <origin xyz="0.0483 -0.0689 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0016 0.0005 0.0019"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c215">
+      <origin xyz="0.0483 0.0689 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0016 0.0005 0.0019"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c216">
+      <origin xyz="0.0597 -0.0884 0.1689" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0007 0.0006 0.001"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c217">
+      <origin xyz="0.0597 0.0884 0.1689" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0007 0.0006 0.001"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c218">
+      <origin xyz="0.0622 -0.0574 0.254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0029 0.0028"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c219">
+      <origin xyz="0.0622 0.0574 0.254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0029 0.0028"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c220">
+      <origin xyz="-0.0646 -0.0721 0.2232" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0003 0.0003"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c221">
+      <origin xyz="-0.0646 0.0721 0.2232" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0003 0.0003"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c222">
+      <origin xyz="-0.0489 -0.0961 0.1935" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0003 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c223">
+      <origin xyz="-0.0489 0.0961 0.1935" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0003 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c224">
+      <origin xyz="-0.0445 -0.0894 0.1913" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c225">
+      <origin xyz="-0.0445 0.0894 0.1913" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c226">
+      <origin xyz="-0.0298 -0.0738 0.2894" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0023 0.0019 0.001"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c227">
+      <origin xyz="-0.0298 0.0738 0.2894" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0023 0.0019 0.001"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c228">
+      <origin xyz="0.001 -0.0258 0.3027" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c229">
+      <origin xyz="0.001 0.0258 0.3027" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c230">
+      <origin xyz="0.0714 0 0.2454" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0004 0.0043 0.0004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c231">
+      <origin xyz="0.0206 -0.058 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c232">
+      <origin xyz="0.0206 0.058 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c233">
+      <origin xyz="0.0206 -0.03 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c234">
+      <origin xyz="0.0206 0.03 0.0691" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c235">
+      <origin xyz="0.0246 -0.066 0.0411" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c236">
+      <origin xyz="0.0246 0.066 0.0411" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c237">
+      <origin xyz="0.0296 -0.0767 0.287" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0003"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c238">
+      <origin xyz="0.0296 0.0767 0.287" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0004 0.0004 0.0003"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c239">
+      <origin xyz="0.0286 -0.034 0.2931" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="torso_link_c240">
+      <origin xyz="0.0286 0.034 0.2931" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0057 0.004 0.004"/>
       </geometry>
     </collision>
   </link>
   <link name="logo_link"/>
   <link name="head_link">
     <collision name="head_link_c0">
-      <origin xyz="-0.0031 0 0.367" rpy="0 0 0"/>
+      <origin xyz="0.0066 0 0.4778" rpy="0 0 0"/>
       <geometry>
-        <box size="0.1122 0.1567 0.085"/>
+        <box size="0.092 0.112 0.044"/>
       </geometry>
     </collision>
     <collision name="head_link_c1">
-      <origin xyz="0.0051 0 0.4852" rpy="0 0.420525 0"/>
+      <origin xyz="-0.0073 0 0.3337" rpy="0 0 0"/>
       <geometry>
-        <box size="0.1307 0.1132 0.0977"/>
+        <box size="0.0878 0.1371 0.0123"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c2">
+      <origin xyz="0.0149 0 0.3895" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.075 0.0635 0.0194"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c3">
+      <origin xyz="0.0131 0 0.3567" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.02 0.064 0.0943"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c4">
+      <origin xyz="-0.037 0 0.4886" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0634 0.08 0.031"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c5">
+      <origin xyz="0.052 0 0.4921" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0295 0.096 0.0316"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c6">
+      <origin xyz="-0.0463 0 0.3431" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0432 0.0798 0.0153"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c7">
+      <origin xyz="0.0041 0 0.515" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0651 0.048 0.0317"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c8">
+      <origin xyz="-0.0468 0 0.5073" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0519 0.0503 0.0116"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c9">
+      <origin xyz="-0.0106 0 0.3455" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0621 0.0979 0.0127"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c10">
+      <origin xyz="0.0371 -0.0417 0.4292" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0217 0.0195 0.0318"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c11">
+      <origin xyz="0.0371 0.0417 0.4292" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0217 0.0195 0.0318"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c12">
+      <origin xyz="0.0512 0 0.5028" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0237 0.064 0.0476"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c13">
+      <origin xyz="-0.0061 0 0.3655" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0581 0.056 0.0287"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c14">
+      <origin xyz="-0.0034 0 0.4473" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.04 0.024 0.0172"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c15">
+      <origin xyz="0.0066 0.0321 0.5098" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0599 0.023 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c16">
+      <origin xyz="0.0066 -0.0321 0.5098" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0599 0.023 0.02"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c17">
+      <origin xyz="0.0366 0.0297 0.401" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0288 0.0194 0.0183"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c18">
+      <origin xyz="0.0366 -0.0297 0.401" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0288 0.0194 0.0183"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c19">
+      <origin xyz="-0.0075 0.0732 0.3344" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0716 0.0098 0.0102"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c20">
+      <origin xyz="-0.0075 -0.0732 0.3344" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0716 0.0098 0.0102"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c21">
+      <origin xyz="-0.0055 0 0.455" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0288 0.04 0.0291"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c22">
+      <origin xyz="-0.0389 -0.0423 0.4838" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0439 0.0115 0.027"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c23">
+      <origin xyz="-0.0389 0.0423 0.4838" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0439 0.0115 0.027"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c24">
+      <origin xyz="-0.0074 -0.0323 0.3591" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.04 0.0155 0.0146"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c25">
+      <origin xyz="-0.0074 0.0323 0.3591" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.04 0.0155 0.0146"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c26">
+      <origin xyz="-0.0257 0 0.3867" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0156 0.04 0.0099"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c27">
+      <origin xyz="0.0038 0.0296 0.5229" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0624 0.0113 0.0063"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c28">
+      <origin xyz="0.0038 -0.0296 0.5229" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0624 0.0113 0.0063"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c29">
+      <origin xyz="0.0318 0.0432 0.4502" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0261 0.0225 0.0257"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c30">
+      <origin xyz="0.0318 -0.0432 0.4502" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0261 0.0225 0.0257"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c31">
+      <origin xyz="0.0335 -0.0419 0.3342" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.009 0.0202 0.029"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c32">
+      <origin xyz="0.0335 0.0419 0.3342" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.009 0.0202 0.029"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c33">
+      <origin xyz="0.0435 0 0.3827" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0192 0.0295 0.0107"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c34">
+      <origin xyz="0.0659 0 0.5061" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0023 0.0381 0.0223"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c35">
+      <origin xyz="-0.009 -0.0576 0.3438" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0593 0.0188 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c36">
+      <origin xyz="-0.009 0.0576 0.3438" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0593 0.0188 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c37">
+      <origin xyz="-0.0621 0 0.4689" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0076 0.0534 0.0075"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c38">
+      <origin xyz="-0.0488 -0.0498 0.3354" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0258 0.0203 0.0081"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c39">
+      <origin xyz="-0.0488 0.0498 0.3354" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0258 0.0203 0.0081"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c40">
+      <origin xyz="0.0067 -0.0397 0.5058" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0759 0.0224 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c41">
+      <origin xyz="0.0067 0.0397 0.5058" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0759 0.0224 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c42">
+      <origin xyz="-0.0389 0 0.3632" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.008 0.04 0.0117"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c43">
+      <origin xyz="-0.0466 -0.0303 0.5051" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0466 0.0107 0.0061"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c44">
+      <origin xyz="-0.0466 0.0303 0.5051" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0466 0.0107 0.0061"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c45">
+      <origin xyz="-0.0636 0 0.4849" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0037 0.0473 0.0058"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c46">
+      <origin xyz="0.056 0.0503 0.4822" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0072 0.0046 0.0209"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c47">
+      <origin xyz="0.056 -0.0503 0.4822" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0072 0.0046 0.0209"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c48">
+      <origin xyz="0.0353 0.0245 0.4551" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0184 0.0151 0.0013"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c49">
+      <origin xyz="0.0353 -0.0245 0.4551" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0184 0.0151 0.0013"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c50">
+      <origin xyz="0.0393 -0.0368 0.4114" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0243 0.0144 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c51">
+      <origin xyz="0.0393 0.0368 0.4114" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0243 0.0144 0.016"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c52">
+      <origin xyz="0.0133 -0.028 0.3903" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0281 0.0156 0.0147"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c53">
+      <origin xyz="0.0133 0.028 0.3903" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0281 0.0156 0.0147"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c54">
+      <origin xyz="-0.0107 -0.0416 0.3522" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0032 0.021"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c55">
+      <origin xyz="-0.0107 0.0416 0.3522" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0032 0.021"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c56">
+      <origin xyz="-0.042 -0.0491 0.4771" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0056 0.0022 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c57">
+      <origin xyz="-0.042 0.0491 0.4771" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0056 0.0022 0.0167"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c58">
+      <origin xyz="0.0424 -0.0352 0.512" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.012 0.0064 0.0076"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c59">
+      <origin xyz="0.0424 0.0352 0.512" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.012 0.0064 0.0076"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c60">
+      <origin xyz="-0.0216 0.0315 0.363" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0071 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c61">
+      <origin xyz="-0.0216 -0.0315 0.363" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0071 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c62">
+      <origin xyz="-0.0035 -0.0208 0.4535" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0151 0.0017 0.0047"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c63">
+      <origin xyz="-0.0035 0.0208 0.4535" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0151 0.0017 0.0047"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c64">
+      <origin xyz="0.0283 0 0.3787" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0111 0.0158 0.0023"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c65">
+      <origin xyz="0.0379 -0.055 0.3292" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0032 0.0061 0.0051"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c66">
+      <origin xyz="0.0379 0.055 0.3292" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0032 0.0061 0.0051"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c67">
+      <origin xyz="0.0172 0 0.454" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0016 0.0143 0.0036"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c68">
+      <origin xyz="0.0222 -0.0398 0.3448" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0157 0.0059"/>
+      </geometry>
+    </collision>
+    <collision name="head_link_c69">
+      <origin xyz="0.0222 0.0398 0.3448" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0039 0.0157 0.0059"/>
       </geometry>
     </collision>
   </link>
@@ -162,153 +3654,1245 @@
   <link name="mid360_link"/>
   <link name="left_shoulder_pitch_link">
     <collision name="left_shoulder_pitch_link_c0">
-      <origin xyz="0 0.0313 -0.0101" rpy="-0.413861 0 0"/>
+      <origin xyz="0 0.0409 -0.0143" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0621 0.0884 0.0735"/>
+        <box size="0.0613 0.0635 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c1">
+      <origin xyz="0 0.0189 -0.0003" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0625 0.0382 0.072"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c2">
+      <origin xyz="0 0.0391 -0.0167" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0625 0.068 0.0554"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c3">
+      <origin xyz="0 0.0615 -0.0373" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0625 0.0402 0.0054"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c4">
+      <origin xyz="-0.002 0.0111 0.038" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.051 0.0127 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c5">
+      <origin xyz="0 0.0487 0.0197" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0601 0.0218 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_pitch_link_c6">
+      <origin xyz="0 0.04 0.0254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0585 0.004 0.0036"/>
       </geometry>
     </collision>
   </link>
   <link name="left_shoulder_roll_link">
     <collision name="left_shoulder_roll_link_c0">
-      <origin xyz="0.0003 0.0055 -0.0352" rpy="0.093669 0 0"/>
+      <origin xyz="0 0.0068 -0.0552" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0813 0.0695 0.1369"/>
+        <box size="0.0675 0.045 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c1">
+      <origin xyz="0.0355 0.0016 -0.0017" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0115 0.0629 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c2">
+      <origin xyz="-0.0351 0.0018 -0.0015" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0106 0.0623 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c3">
+      <origin xyz="0 0.0049 -0.0744" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0466 0.0466 0.058"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c4">
+      <origin xyz="-0.0002 0.0346 -0.0457" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.06 0.0111 0.0503"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c5">
+      <origin xyz="0 -0.0212 -0.06" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0503 0.0115 0.0217"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c6">
+      <origin xyz="0.0317 0.0245 -0.0297" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.011 0.0492 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c7">
+      <origin xyz="-0.0317 0.0244 -0.0298" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.011 0.049 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c8">
+      <origin xyz="-0.0008 0.022 -0.0884" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0306 0.0122 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c9">
+      <origin xyz="0.0341 -0.0213 0.0218" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.007 0.0363 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c10">
+      <origin xyz="-0.0341 -0.0213 0.0218" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.007 0.0367 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c11">
+      <origin xyz="0.0316 -0.0196 -0.0277" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0071 0.0039 0.0306"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c12">
+      <origin xyz="-0.0318 -0.0195 -0.027" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0044 0.0329"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c13">
+      <origin xyz="-0.0158 0.022 -0.0963" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0122 0.0122 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c14">
+      <origin xyz="0.0332 0.0234 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0055 0.0193 0.0192"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c15">
+      <origin xyz="-0.0332 0.0233 0.0211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0056 0.0196 0.0195"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_roll_link_c16">
+      <origin xyz="0.0177 0.02 -0.0787" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0158 0.02 0.0132"/>
       </geometry>
     </collision>
   </link>
   <link name="left_shoulder_yaw_link">
     <collision name="left_shoulder_yaw_link_c0">
-      <origin xyz="0.0093 -0.0095 -0.0806" rpy="0 0.008925 0"/>
+      <origin xyz="0.0315 -0.0024 -0.0583" rpy="0 -0.785398 0"/>
       <geometry>
-        <box size="0.078 0.064 0.0664"/>
+        <box size="0.0157 0.0501 0.0561"/>
       </geometry>
     </collision>
     <collision name="left_shoulder_yaw_link_c1">
-      <origin xyz="-0.0006 0.0008 -0.0079" rpy="0 0 0"/>
+      <origin xyz="-0.0048 -0.0013 -0.0476" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0336" length="0.0792"/>
+        <box size="0.044 0.0599 0.0957"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c2">
+      <origin xyz="0.0138 -0.0097 -0.0817" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0544 0.0638 0.052"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c3">
+      <origin xyz="-0.0255 0.0002 -0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0151 0.0408 0.1195"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c4">
+      <origin xyz="0.023 0.0019 0.01" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0197 0.0506 0.0435"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c5">
+      <origin xyz="-0.0028 0.0244 0.008" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.048 0.0179 0.0475"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c6">
+      <origin xyz="0.0321 -0.0064 -0.0985" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.048 0.0581 0.0174"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c7">
+      <origin xyz="-0.002 -0.0239 0.0141" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.0169 0.0355"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c8">
+      <origin xyz="-0.0044 -0.0036 -0.1018" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0526 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c9">
+      <origin xyz="0.022 0 -0.0174" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.01 0.0368 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c10">
+      <origin xyz="0.0169 -0.0318 -0.0521" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0317 0.0232 0.0073"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c11">
+      <origin xyz="0.0441 -0.0327 -0.0767" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0066 0.0106 0.0301"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c12">
+      <origin xyz="0.0114 -0.0036 -0.1128" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0043 0.0526 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="left_shoulder_yaw_link_c13">
+      <origin xyz="-0.0018 0.0294 -0.0184" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0211 0.0016 0.0055"/>
       </geometry>
     </collision>
   </link>
   <link name="left_elbow_link">
     <collision name="left_elbow_link_c0">
-      <origin xyz="0.0044 0.0276 -0.0013" rpy="0 0.279568 0"/>
+      <origin xyz="0.0697 0.0027 -0.0092" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0698 0.0153 0.0607"/>
+        <box size="0.0589 0.056 0.0596"/>
       </geometry>
     </collision>
     <collision name="left_elbow_link_c1">
-      <origin xyz="0.0676 0.0045 -0.0104" rpy="0 1.570796 0"/>
+      <origin xyz="0.0242 0.0275 -0.0052" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0365" length="0.0658"/>
+        <box size="0.0938 0.0145 0.0516"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c2">
+      <origin xyz="0.0682 0.0008 -0.0103" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.064 0.0521 0.048"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c3">
+      <origin xyz="-0.0121 0.0255 0.0111" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0541 0.0105 0.0236"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c4">
+      <origin xyz="0.0557 0.005 -0.0422" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.031 0.04 0.0069"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c5">
+      <origin xyz="0.0624 -0.0282 -0.0119" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0382 0.0064 0.034"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c6">
+      <origin xyz="0.0239 0.023 -0.0322" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0488 0.0133 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c7">
+      <origin xyz="0.0575 0.0047 0.0226" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.03 0.0363 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c8">
+      <origin xyz="0.0228 0.0258 0.0246" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0286 0.0071 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c9">
+      <origin xyz="0.0527 -0.0276 0.0026" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0116 0.0047 0.0118"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c10">
+      <origin xyz="0.0879 -0.0261 -0.0015" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0223 0.0017 0.0052"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c11">
+      <origin xyz="-0.0199 0.0246 0.0199" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.014 0.0043 0.014"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c12">
+      <origin xyz="-0.025 0.0246 -0.0156" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0051 0.0043 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c13">
+      <origin xyz="0.0246 0.0349 -0.0068" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0232 0.0003 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c14">
+      <origin xyz="0.0499 -0.0264 -0.0264" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0059 0.0023 0.0059"/>
+      </geometry>
+    </collision>
+    <collision name="left_elbow_link_c15">
+      <origin xyz="0.0494 -0.0084 0.0208" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0018 0.0017 0.0005"/>
       </geometry>
     </collision>
   </link>
   <link name="left_wrist_roll_link">
     <collision name="left_wrist_roll_link_c0">
-      <origin xyz="0.027 -0.0002 0" rpy="0 1.570796 0"/>
+      <origin xyz="0.0008 -0.0005 0" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0303" length="0.0541"/>
+        <box size="0.002 0.0404 0.0324"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_roll_link_c1">
+      <origin xyz="0.028 0.0249 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0564 0.0107 0.0381"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_roll_link_c2">
+      <origin xyz="0.028 -0.0256 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0564 0.0102 0.0377"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_roll_link_c3">
+      <origin xyz="0.0068 -0.0004 0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0141 0.0475 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_roll_link_c4">
+      <origin xyz="0.0069 -0.0003 -0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0142 0.0475 0.0142"/>
       </geometry>
     </collision>
   </link>
   <link name="left_wrist_pitch_link">
     <collision name="left_wrist_pitch_link_c0">
-      <origin xyz="0.0236 -0.0007 0" rpy="0 1.570796 0"/>
+      <origin xyz="0.0233 -0.0005 -0.0005" rpy="0 0 0"/>
       <geometry>
-        <capsule radius="0.0342" length="0.0473"/>
+        <box size="0.0996 0.052 0.052"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c1">
+      <origin xyz="0.046 0.0271 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0259 0.0032 0.0417"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c2">
+      <origin xyz="0 -0.001 0.0271" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0259 0.0417 0.0032"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c3">
+      <origin xyz="0 -0.001 -0.0276" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0214 0.0398 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c4">
+      <origin xyz="-0.0275 -0.001 0.0001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0398 0.0212"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c5">
+      <origin xyz="0.046 -0.0276 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0214 0.0022 0.0398"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_pitch_link_c6">
+      <origin xyz="0.0738 0 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0019 0.0183 0.0387"/>
       </geometry>
     </collision>
   </link>
   <link name="left_wrist_yaw_link">
     <collision name="left_wrist_yaw_link_c0">
-      <origin xyz="0.0127 0 -0.0002" rpy="0 1.570796 0"/>
+      <origin xyz="0.0354 0.0015 -0.0003" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0303" length="0.0576"/>
+        <box size="0.0127 0.0424 0.047"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c1">
+      <origin xyz="0.0115 -0.0001 -0.0253" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0594 0.0385 0.0109"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c2">
+      <origin xyz="0.0134 0.0004 0.0254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0556 0.0374 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c3">
+      <origin xyz="0.0327 0.0247 -0.0001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0166 0.0111 0.0468"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c4">
+      <origin xyz="0.0314 -0.0206 0.0003" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0182 0.007 0.0475"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c5">
+      <origin xyz="-0.0161 0 0.0237" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0041 0.0222 0.0058"/>
+      </geometry>
+    </collision>
+    <collision name="left_wrist_yaw_link_c6">
+      <origin xyz="0.0258 0.0183 0.0198" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.0018 0.0015"/>
       </geometry>
     </collision>
   </link>
   <link name="left_rubber_hand">
     <collision name="left_rubber_hand_c0">
-      <origin xyz="0.0678 -0.0092 0.0128" rpy="0.008024 0.081591 -0.27461"/>
+      <origin xyz="0.0512 -0.0039 -0.0024" rpy="0 0 0"/>
       <geometry>
-        <box size="0.1421 0.0415 0.1047"/>
+        <box size="0.1029 0.02 0.0533"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c1">
+      <origin xyz="0.0691 -0.0025 -0.0002" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0363 0.0228 0.0785"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c2">
+      <origin xyz="0.0291 0.001 0.0002" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0551 0.0342 0.0585"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c3">
+      <origin xyz="0.1074 -0.0181 0.0296" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0218 0.0585 0.0133"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c4">
+      <origin xyz="0.1165 -0.0208 0.0067" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0226 0.052 0.0134"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c5">
+      <origin xyz="0.0767 -0.0158 0.0545" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.016 0.0352 0.0169"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c6">
+      <origin xyz="0.1132 -0.0201 -0.0146" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0185 0.0457 0.0137"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c7">
+      <origin xyz="0.1024 -0.0161 -0.0361" rpy="0 0 0.785398"/>
+      <geometry>
+        <box size="0.0201 0.0547 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c8">
+      <origin xyz="0.0461 0.001 -0.0002" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0669 0.0262 0.0611"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c9">
+      <origin xyz="0.0188 0.0125 -0.0083" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0381 0.0271 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c10">
+      <origin xyz="0.0524 -0.0056 0.0418" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0372 0.0234 0.0229"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c11">
+      <origin xyz="0.1102 -0.0081 -0.0212" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0254 0.0114 0.0154"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c12">
+      <origin xyz="0.0102 0.0001 0.0254" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0332 0.02 0.0039"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c13">
+      <origin xyz="0.1148 -0.0411 -0.0381" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0063 0.0082"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c14">
+      <origin xyz="0.1295 -0.0452 0.0067" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0074 0.0059 0.0074"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c15">
+      <origin xyz="0.1229 -0.042 -0.0157" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0095 0.0082 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c16">
+      <origin xyz="0.11 -0.0088 0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0153 0.0138 0.0127"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c17">
+      <origin xyz="0.1235 -0.0434 0.0306" rpy="0.785398 0 0"/>
+      <geometry>
+        <box size="0.0051 0.0074 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c18">
+      <origin xyz="0.0847 -0.0226 0.0633" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0083 0.0066 0.0007"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c19">
+      <origin xyz="0.0547 0.0147 0.0141" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0138 0.0014 0.0137"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c20">
+      <origin xyz="0.1074 -0.0069 -0.037" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0073 0.0073 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c21">
+      <origin xyz="0.0012 -0.0145 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.0013 0.0044"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c22">
+      <origin xyz="0.0195 0 -0.0296" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0019 0.0058 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c23">
+      <origin xyz="0.0809 -0.0088 0.0551" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0022 0.0022 0.002"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c24">
+      <origin xyz="0.0123 0.007 -0.0228" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.005 0.0018 0.0036"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c25">
+      <origin xyz="0.0004 -0.0141 0.0135" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0011 0.0005 0.0013"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c26">
+      <origin xyz="0.122 -0.0279 0.0208" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0074 0.02 0.0037"/>
+      </geometry>
+    </collision>
+    <collision name="left_rubber_hand_c27">
+      <origin xyz="0.076 -0.0041 0.0408" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0114 0.0117 0.0037"/>
       </geometry>
     </collision>
   </link>
   <link name="right_shoulder_pitch_link">
     <collision name="right_shoulder_pitch_link_c0">
-      <origin xyz="0 -0.0313 -0.0101" rpy="0.413861 0 0"/>
+      <origin xyz="0 -0.0409 -0.0143" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0621 0.0884 0.0735"/>
+        <box size="0.0613 0.0635 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c1">
+      <origin xyz="0 -0.0189 -0.0003" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0625 0.0382 0.072"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c2">
+      <origin xyz="0 -0.0391 -0.0167" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0625 0.068 0.0554"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c3">
+      <origin xyz="0 -0.0615 -0.0373" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0625 0.0402 0.0054"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c4">
+      <origin xyz="-0.002 -0.0111 0.038" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.051 0.0127 0.0046"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c5">
+      <origin xyz="0 -0.0487 0.0197" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0601 0.0218 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_pitch_link_c6">
+      <origin xyz="0 -0.04 0.0254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0585 0.004 0.0036"/>
       </geometry>
     </collision>
   </link>
   <link name="right_shoulder_roll_link">
     <collision name="right_shoulder_roll_link_c0">
-      <origin xyz="0.0003 -0.0055 -0.0352" rpy="-0.093669 0 0"/>
+      <origin xyz="0 -0.0068 -0.0552" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0813 0.0695 0.1369"/>
+        <box size="0.0675 0.045 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c1">
+      <origin xyz="0.0355 -0.0016 -0.0017" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0115 0.0629 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c2">
+      <origin xyz="-0.0351 -0.0018 -0.0015" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0106 0.0623 0.06"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c3">
+      <origin xyz="0 -0.0049 -0.0744" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0466 0.0466 0.058"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c4">
+      <origin xyz="-0.0002 -0.0346 -0.0457" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.06 0.0111 0.0503"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c5">
+      <origin xyz="0 0.0212 -0.06" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0503 0.0115 0.0217"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c6">
+      <origin xyz="0.0317 -0.0245 -0.0297" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.011 0.0492 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c7">
+      <origin xyz="-0.0317 -0.0244 -0.0298" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.011 0.049 0.012"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c8">
+      <origin xyz="-0.0008 -0.022 -0.0884" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0306 0.0122 0.044"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c9">
+      <origin xyz="0.0341 0.0213 0.0218" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.007 0.0363 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c10">
+      <origin xyz="-0.0341 0.0213 0.0218" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.007 0.0367 0.0057"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c11">
+      <origin xyz="0.0316 0.0196 -0.0277" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0071 0.0039 0.0306"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c12">
+      <origin xyz="-0.0318 0.0195 -0.027" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0075 0.0044 0.0329"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c13">
+      <origin xyz="-0.0158 -0.022 -0.0963" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0122 0.0122 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c14">
+      <origin xyz="0.0332 -0.0234 0.021" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0055 0.0193 0.0192"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c15">
+      <origin xyz="-0.0332 -0.0233 0.0211" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0056 0.0196 0.0195"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_roll_link_c16">
+      <origin xyz="0.0177 -0.02 -0.0787" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0158 0.02 0.0132"/>
       </geometry>
     </collision>
   </link>
   <link name="right_shoulder_yaw_link">
     <collision name="right_shoulder_yaw_link_c0">
-      <origin xyz="0.0093 0.0095 -0.0806" rpy="0 -0.008925 0"/>
+      <origin xyz="0.0315 0.0024 -0.0583" rpy="0 -0.785398 0"/>
       <geometry>
-        <box size="0.078 0.064 0.0664"/>
+        <box size="0.0157 0.0501 0.0561"/>
       </geometry>
     </collision>
     <collision name="right_shoulder_yaw_link_c1">
-      <origin xyz="-0.0006 -0.0008 -0.0079" rpy="0 0 0"/>
+      <origin xyz="-0.0048 0.0013 -0.0476" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0336" length="0.0792"/>
+        <box size="0.044 0.0599 0.0957"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c2">
+      <origin xyz="0.0138 0.0097 -0.0817" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0544 0.0638 0.052"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c3">
+      <origin xyz="-0.0255 -0.0002 -0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0151 0.0408 0.1195"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c4">
+      <origin xyz="0.023 -0.0019 0.01" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0197 0.0506 0.0435"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c5">
+      <origin xyz="-0.0028 -0.0244 0.008" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.048 0.0179 0.0475"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c6">
+      <origin xyz="0.0321 0.0064 -0.0985" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.048 0.0581 0.0174"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c7">
+      <origin xyz="-0.002 0.0239 0.0141" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0497 0.0169 0.0355"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c8">
+      <origin xyz="-0.0044 0.0036 -0.1018" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0202 0.0526 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c9">
+      <origin xyz="0.022 0 -0.0174" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.01 0.0368 0.036"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c10">
+      <origin xyz="0.0169 0.0318 -0.0521" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0317 0.0232 0.0073"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c11">
+      <origin xyz="0.0441 0.0327 -0.0767" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0066 0.0106 0.0301"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c12">
+      <origin xyz="0.0114 0.0036 -0.1128" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0043 0.0526 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="right_shoulder_yaw_link_c13">
+      <origin xyz="-0.0018 -0.0294 -0.0184" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0211 0.0016 0.0055"/>
       </geometry>
     </collision>
   </link>
   <link name="right_elbow_link">
     <collision name="right_elbow_link_c0">
-      <origin xyz="0.0044 -0.0276 -0.0013" rpy="0 0.279568 0"/>
+      <origin xyz="0.0697 -0.0027 -0.0092" rpy="0 0 0"/>
       <geometry>
-        <box size="0.0708 0.0163 0.0617"/>
+        <box size="0.0589 0.056 0.0596"/>
       </geometry>
     </collision>
     <collision name="right_elbow_link_c1">
-      <origin xyz="0.0676 -0.0045 -0.0104" rpy="0 1.570796 0"/>
+      <origin xyz="0.0242 -0.0275 -0.0052" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.037" length="0.0668"/>
+        <box size="0.0938 0.0145 0.0516"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c2">
+      <origin xyz="0.0682 -0.0008 -0.0103" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.064 0.0521 0.048"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c3">
+      <origin xyz="-0.0121 -0.0255 0.0111" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0541 0.0105 0.0236"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c4">
+      <origin xyz="0.0557 -0.005 -0.0422" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.031 0.04 0.0069"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c5">
+      <origin xyz="0.0624 0.0282 -0.0119" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0382 0.0064 0.034"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c6">
+      <origin xyz="0.0239 -0.023 -0.0322" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0488 0.0133 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c7">
+      <origin xyz="0.0575 -0.0047 0.0226" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.03 0.0363 0.004"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c8">
+      <origin xyz="0.0228 -0.0258 0.0246" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0286 0.0071 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c9">
+      <origin xyz="0.0527 0.0276 0.0026" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0116 0.0047 0.0118"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c10">
+      <origin xyz="0.0879 0.0261 -0.0015" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0223 0.0017 0.0052"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c11">
+      <origin xyz="-0.0199 -0.0246 0.0199" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.014 0.0043 0.014"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c12">
+      <origin xyz="-0.025 -0.0246 -0.0156" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0051 0.0043 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c13">
+      <origin xyz="0.0246 -0.0349 -0.0068" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0232 0.0003 0.0065"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c14">
+      <origin xyz="0.0499 0.0264 -0.0264" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0059 0.0023 0.0059"/>
+      </geometry>
+    </collision>
+    <collision name="right_elbow_link_c15">
+      <origin xyz="0.0494 0.0084 0.0208" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0018 0.0017 0.0005"/>
       </geometry>
     </collision>
   </link>
   <link name="right_wrist_roll_link">
     <collision name="right_wrist_roll_link_c0">
-      <origin xyz="0.027 0.0002 0" rpy="0 1.570796 0"/>
+      <origin xyz="0.0008 0.0005 0" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0303" length="0.0541"/>
+        <box size="0.002 0.0404 0.0324"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_roll_link_c1">
+      <origin xyz="0.028 -0.0249 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0564 0.0107 0.0381"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_roll_link_c2">
+      <origin xyz="0.028 0.0256 0" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0564 0.0102 0.0377"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_roll_link_c3">
+      <origin xyz="0.0068 0.0004 0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0141 0.0475 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_roll_link_c4">
+      <origin xyz="0.0069 0.0003 -0.0231" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0142 0.0475 0.0142"/>
       </geometry>
     </collision>
   </link>
   <link name="right_wrist_pitch_link">
     <collision name="right_wrist_pitch_link_c0">
-      <origin xyz="0.0236 0.0007 0" rpy="0 1.570796 0"/>
+      <origin xyz="0.0233 0.0005 -0.0005" rpy="0 0 0"/>
       <geometry>
-        <capsule radius="0.0342" length="0.0473"/>
+        <box size="0.0996 0.052 0.052"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c1">
+      <origin xyz="0.046 -0.0271 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0259 0.0032 0.0417"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c2">
+      <origin xyz="0 0.001 0.0271" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0259 0.0417 0.0032"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c3">
+      <origin xyz="0 0.001 -0.0276" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0214 0.0398 0.0022"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c4">
+      <origin xyz="-0.0275 0.001 0.0001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0024 0.0398 0.0212"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c5">
+      <origin xyz="0.046 0.0276 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0214 0.0022 0.0398"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_pitch_link_c6">
+      <origin xyz="0.0738 0 -0.001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0019 0.0183 0.0387"/>
       </geometry>
     </collision>
   </link>
   <link name="right_wrist_yaw_link">
     <collision name="right_wrist_yaw_link_c0">
-      <origin xyz="0.0127 0 -0.0002" rpy="0 1.570796 0"/>
+      <origin xyz="0.0354 -0.0015 -0.0003" rpy="0 0 0"/>
       <geometry>
-        <cylinder radius="0.0303" length="0.0576"/>
+        <box size="0.0127 0.0424 0.047"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c1">
+      <origin xyz="0.0115 0.0001 -0.0253" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0594 0.0385 0.0109"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c2">
+      <origin xyz="0.0134 -0.0004 0.0254" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0556 0.0374 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c3">
+      <origin xyz="0.0327 -0.0247 -0.0001" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0166 0.0111 0.0468"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c4">
+      <origin xyz="0.0314 0.0206 0.0003" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0182 0.007 0.0475"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c5">
+      <origin xyz="-0.0161 0 0.0237" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0041 0.0222 0.0058"/>
+      </geometry>
+    </collision>
+    <collision name="right_wrist_yaw_link_c6">
+      <origin xyz="0.0258 -0.0183 0.0198" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.0018 0.0015"/>
       </geometry>
     </collision>
   </link>
   <link name="right_rubber_hand">
     <collision name="right_rubber_hand_c0">
-      <origin xyz="0.0678 0.0092 0.0128" rpy="-0.008024 0.081591 0.27461"/>
+      <origin xyz="0.0512 0.0039 -0.0024" rpy="0 0 0"/>
       <geometry>
-        <box size="0.1421 0.0415 0.1047"/>
+        <box size="0.1029 0.02 0.0533"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c1">
+      <origin xyz="0.0691 0.0025 -0.0002" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0363 0.0228 0.0785"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c2">
+      <origin xyz="0.0291 -0.001 0.0002" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0551 0.0342 0.0585"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c3">
+      <origin xyz="0.1074 0.0181 0.0296" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0218 0.0585 0.0133"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c4">
+      <origin xyz="0.1165 0.0208 0.0067" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0226 0.052 0.0134"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c5">
+      <origin xyz="0.0767 0.0158 0.0545" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.016 0.0352 0.0169"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c6">
+      <origin xyz="0.1132 0.0201 -0.0146" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0185 0.0457 0.0137"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c7">
+      <origin xyz="0.1024 0.0161 -0.0361" rpy="0 0 -0.785398"/>
+      <geometry>
+        <box size="0.0201 0.0547 0.0142"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c8">
+      <origin xyz="0.0461 -0.001 -0.0002" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0669 0.0262 0.0611"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c9">
+      <origin xyz="0.0188 -0.0125 -0.0083" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0381 0.0271 0.0113"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c10">
+      <origin xyz="0.0524 0.0056 0.0418" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0372 0.0234 0.0229"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c11">
+      <origin xyz="0.1102 0.0081 -0.0212" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0254 0.0114 0.0154"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c12">
+      <origin xyz="0.0102 -0.0001 0.0254" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0332 0.02 0.0039"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c13">
+      <origin xyz="0.1148 0.0411 -0.0381" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0089 0.0063 0.0082"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c14">
+      <origin xyz="0.1295 0.0452 0.0067" rpy="0 -0.785398 0"/>
+      <geometry>
+        <box size="0.0074 0.0059 0.0074"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c15">
+      <origin xyz="0.1229 0.042 -0.0157" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0095 0.0082 0.0097"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c16">
+      <origin xyz="0.11 0.0088 0.028" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0153 0.0138 0.0127"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c17">
+      <origin xyz="0.1235 0.0434 0.0306" rpy="-0.785398 0 0"/>
+      <geometry>
+        <box size="0.0051 0.0074 0.0078"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c18">
+      <origin xyz="0.0847 0.0226 0.0633" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0083 0.0066 0.0007"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c19">
+      <origin xyz="0.0547 -0.0147 0.0141" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0138 0.0014 0.0137"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c20">
+      <origin xyz="0.1074 0.0069 -0.037" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0073 0.0073 0.008"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c21">
+      <origin xyz="0.0012 0.0145 -0.0117" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0029 0.0013 0.0044"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c22">
+      <origin xyz="0.0195 0 -0.0296" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0019 0.0058 0.0012"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c23">
+      <origin xyz="0.0809 0.0088 0.0551" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0022 0.0022 0.002"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c24">
+      <origin xyz="0.0123 -0.007 -0.0228" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.005 0.0018 0.0036"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c25">
+      <origin xyz="0.0004 0.0141 0.0135" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0011 0.0005 0.0013"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c26">
+      <origin xyz="0.122 0.0279 0.0208" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0074 0.02 0.0037"/>
+      </geometry>
+    </collision>
+    <collision name="right_rubber_hand_c27">
+      <origin xyz="0.076 0.0041 0.0408" rpy="0 0 0"/>
+      <geometry>
+        <box size="0.0114 0.0117 0.0037"/>
       </geometry>
     </collision>
   </link>

@@ -62,18 +62,18 @@ allowed_collisions:
   - [right_wrist_roll_link, right_wrist_pitch_link]
   - [right_wrist_pitch_link, right_wrist_yaw_link]
   - [right_wrist_yaw_link, right_rubber_hand]
-  - [pelvis, left_hip_roll_link]  # overlap
-  - [pelvis, right_hip_roll_link]  # overlap
+  - [pelvis, left_hip_roll_link]  # two joints apart, < 5 mm
+  - [pelvis, right_hip_roll_link]  # two joints apart, < 5 mm
   - [waist_yaw_link, torso_link]  # overlap
   - [torso_link, left_shoulder_roll_link]  # overlap
+  - [torso_link, left_shoulder_yaw_link]  # overlap
   - [torso_link, right_shoulder_roll_link]  # overlap
+  - [torso_link, right_shoulder_yaw_link]  # overlap
   - [head_link, left_shoulder_pitch_link]  # two joints apart, < 5 mm
   - [head_link, left_shoulder_roll_link]  # two joints apart, < 5 mm
   - [head_link, right_shoulder_pitch_link]  # two joints apart, < 5 mm
   - [head_link, right_shoulder_roll_link]  # two joints apart, < 5 mm
-  - [left_elbow_link, left_wrist_pitch_link]  # two joints apart, < 5 mm
   - [left_wrist_roll_link, left_wrist_yaw_link]  # two joints apart, < 5 mm
-  - [left_wrist_pitch_link, left_rubber_hand]  # overlap
-  - [right_elbow_link, right_wrist_pitch_link]  # two joints apart, < 5 mm
+  - [left_wrist_pitch_link, left_rubber_hand]  # two joints apart, < 5 mm
   - [right_wrist_roll_link, right_wrist_yaw_link]  # two joints apart, < 5 mm
-  - [right_wrist_pitch_link, right_rubber_hand]  # overlap
+  - [right_wrist_pitch_link, right_rubber_hand]  # two joints apart, < 5 mm

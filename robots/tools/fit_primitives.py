@@ -21,12 +21,12 @@ Primitive conventions in the written URDF (all in the link frame, through <colli
   `length` along local z, centred at the origin, capped by two hemispheres of `radius`; so the total extent
   along z is length + 2*radius.
 
-Fitting (see robots/README.md): each fitted part is a point set = mesh vertices + area-uniform surface samples of
-the link's mesh(es) in the link frame (the visual <origin> applied). For a candidate primitive type, its pose is
-optimised (Nelder-Mead from PCA / link-frame / min-volume-OBB starts) to minimise volume subject to covering at
-least FIT_TARGET of the points; a link may be split by planes into up to `max_parts` parts when that shrinks the
-union volume enough. Right-side links reuse the mirrored (y -> -y) left-side fit, or the same primitives when
-both sides share one mesh file; the report evaluates every link against its own mesh.
+Fitting (see robots/README.md and box_cover.py): each link is covered by boxes of whole voxels that lie within a
+reach of its mesh surface (or inside the part), chosen greedily to cover the mesh vertices, surface samples and
+enclosed interior of the link's mesh(es) in the link frame (the visual <origin> applied), then shrunk to the
+points only they cover; the reach is lowered until the overshoot check passes. Right-side links reuse the
+mirrored (y -> -y) left-side fit (fitted to cover both meshes), or the same primitives when both sides share one
+mesh file; the report evaluates every link against its own mesh.
 """
 from __future__ import annotations
 
@@ -39,7 +39,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import trimesh
-from scipy.optimize import minimize
+
+import box_cover
 from scipy.spatial import cKDTree
 
 try:
@@ -50,11 +51,15 @@ except ImportError:  # pragma: no cover
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROBOTS_DIR = os.path.dirname(HERE)
 
-FIT_TARGET = 0.985      # fraction of the fitting points a part's primitive must cover
-VERTEX_TARGET = 0.97    # minimum final vertex coverage per link (primitives inflated until reached)
-N_SAMPLES = 20000       # area-uniform surface samples per link mesh (seeded)
-N_FIT = 2500            # points of each kind used while optimising
+VERTEX_TARGET = 0.97    # minimum final vertex and sample coverage per link (checked after rounding)
+N_SAMPLES = 20000       # area-uniform surface samples per link mesh (seeded): coverage is reported on these
+N_DENSE = 100000        # further surface samples (other seed): covered too, and the fit's overshoot check
 SEED = 0
+PITCH = 0.004           # voxel edge of the box cover (m)
+REACHES = (0.010, 0.009, 0.008, 0.006)  # allowed distance of a voxel centre from the mesh surface, tried in turn
+P95_GOAL, MAX_GOAL = 0.0095, 0.018      # overshoot goals of the fit's check (m), below the report's targets
+# fractions of the vertices, samples, dense samples and interior voxel centres the boxes must cover
+COVER_TARGETS = (0.997, 0.997, 0.997, 1.0)
 
 # ----------------------------------------------------------------------------------------------------------
 # Per-robot configuration
@@ -62,9 +67,8 @@ SEED = 0
 ARM7 = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_roll", "wrist_pitch", "wrist_yaw"]
 ARM4 = ARM7[:4]
 
-# link -> fit spec. Keys: kind ("auto" | "box" | "capsule" | "sphere" | "cylinder" | "parts"),
-# max_parts (auto), sym (central link: keep the fit mirror-symmetric in y), merge (fixed-child links whose meshes
-# are added to this link's point set), parts (list of {kind, where:[axis, "<"|">", value]} in the link frame).
+# link -> fit spec. Keys: sym (central link: keep the fit mirror-symmetric in y), merge (fixed-child links whose
+# meshes are added to this link's point set), reach (optional: the reaches tried, default REACHES).
 CONFIG = {
     "g1": {
         "src": "g1_description/g1_29dof_rev_1_0.urdf",
@@ -72,22 +76,22 @@ CONFIG = {
         "height": 1.32, "arm_length": 0.45,
         "foot": "left_ankle_roll_link",
         "fit": {
-            "pelvis": {"kind": "auto", "max_parts": 2, "sym": True, "merge": ["pelvis_contour_link"]},
-            "waist_yaw_link": {"kind": "cylinder", "sym": True},
-            "torso_link": {"kind": "auto", "max_parts": 3, "keep": 0.95, "sym": True, "merge": ["logo_link"]},
-            "head_link": {"kind": "auto", "max_parts": 2, "sym": True},
-            "left_hip_pitch_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_knee_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_pitch_link": {"kind": "auto", "max_parts": 1},
-            "left_shoulder_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_elbow_link": {"kind": "auto", "max_parts": 2},
-            "left_wrist_roll_link": {"kind": "auto", "max_parts": 1},
-            "left_wrist_pitch_link": {"kind": "auto", "max_parts": 1},
-            "left_wrist_yaw_link": {"kind": "auto", "max_parts": 1},
-            "left_rubber_hand": {"kind": "box"},
+            "pelvis": {"sym": True, "merge": ["pelvis_contour_link"]},
+            "waist_yaw_link": {"sym": True},
+            "torso_link": {"sym": True, "merge": ["logo_link"]},
+            "head_link": {"sym": True},
+            "left_hip_pitch_link": {},
+            "left_hip_roll_link": {},
+            "left_hip_yaw_link": {},
+            "left_knee_link": {},
+            "left_shoulder_pitch_link": {},
+            "left_shoulder_roll_link": {},
+            "left_shoulder_yaw_link": {},
+            "left_elbow_link": {},
+            "left_wrist_roll_link": {},
+            "left_wrist_pitch_link": {},
+            "left_wrist_yaw_link": {},
+            "left_rubber_hand": {},
         },
         "arms": {"tip": "wrist_yaw_link", "joints": ARM7},
         # G1: the original's palm frame (left_hand_palm_joint, fixed, wrist_yaw -> rubber hand)
@@ -102,16 +106,16 @@ CONFIG = {
         "height": 1.52, "arm_length": 0.338,
         "foot": "left_ankle_link",
         "fit": {
-            "pelvis": {"kind": "auto", "max_parts": 2, "sym": True},
-            "torso_link": {"kind": "auto", "max_parts": 4, "sym": True, "merge": ["logo_link"]},
-            "left_hip_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_pitch_link": {"kind": "auto", "max_parts": 3, "keep": 0.92},
-            "left_knee_link": {"kind": "auto", "max_parts": 3, "keep": 0.92},
-            "left_shoulder_pitch_link": {"kind": "auto", "max_parts": 1},
-            "left_shoulder_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_elbow_link": {"kind": "auto", "max_parts": 2},
+            "pelvis": {"sym": True},
+            "torso_link": {"sym": True, "merge": ["logo_link"]},
+            "left_hip_yaw_link": {},
+            "left_hip_roll_link": {},
+            "left_hip_pitch_link": {},
+            "left_knee_link": {},
+            "left_shoulder_pitch_link": {},
+            "left_shoulder_roll_link": {},
+            "left_shoulder_yaw_link": {},
+            "left_elbow_link": {},
         },
         "arms": {"tip": "elbow_link", "joints": ARM4},
         "ee_offset": "forearm_end",  # computed from the left_elbow_link mesh, see ee_offset_forearm_end()
@@ -123,19 +127,19 @@ CONFIG = {
         "height": 1.503, "arm_length": 0.685,
         "foot": "left_ankle_roll_link",
         "fit": {
-            "pelvis": {"kind": "auto", "max_parts": 2, "sym": True},
-            "torso_link": {"kind": "auto", "max_parts": 4, "sym": True, "merge": ["logo_link"]},
-            "left_hip_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_pitch_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_roll_link": {"kind": "auto", "max_parts": 3, "keep": 0.92},
-            "left_knee_link": {"kind": "auto", "max_parts": 3, "keep": 0.92},
-            "left_shoulder_pitch_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_yaw_link": {"kind": "auto", "max_parts": 2},
-            "left_elbow_link": {"kind": "auto", "max_parts": 2},
-            "left_wrist_roll_link": {"kind": "auto", "max_parts": 1},
-            "left_wrist_pitch_link": {"kind": "auto", "max_parts": 1},
-            "left_wrist_yaw_link": {"kind": "auto", "max_parts": 1},
+            "pelvis": {"sym": True},
+            "torso_link": {"sym": True, "merge": ["logo_link"]},
+            "left_hip_yaw_link": {},
+            "left_hip_pitch_link": {},
+            "left_hip_roll_link": {},
+            "left_knee_link": {},
+            "left_shoulder_pitch_link": {},
+            "left_shoulder_roll_link": {},
+            "left_shoulder_yaw_link": {},
+            "left_elbow_link": {},
+            "left_wrist_roll_link": {},
+            "left_wrist_pitch_link": {},
+            "left_wrist_yaw_link": {},
         },
         "arms": {"tip": "wrist_yaw_link", "joints": ARM7},
         "ee_offset": "flange_x",  # +x extent of the wrist_yaw mesh, rounded to mm
@@ -520,7 +524,7 @@ def canonical(pr):
         else:
             for i in range(3):
                 if R2[i, i] > math.cos(SNAP):
-                    j, k = [a for a in range(3) if a != i]
+                    j, k = (i + 1) % 3, (i + 2) % 3  # cyclic, so that th is the angle about +e_i
                     th = math.atan2(R2[k, j], R2[j, j])
                     e = np.zeros(3)
                     e[i] = 1
@@ -557,289 +561,58 @@ def round_prim(pr):
         q["size"] = [up(s) for s in pr["size"]]
     return q
 
-
-def inflate(pr, d):
-    q = dict(pr)
-    if "radius" in q:
-        q["radius"] = q["radius"] + d
-    if "size" in q:
-        q["size"] = [s + 2 * d for s in q["size"]]
-    if q["type"] == "cylinder":
-        q["length"] = q["length"] + 2 * d
-    return q
-
 # ----------------------------------------------------------------------------------------------------------
-# Fitting
+# Fitting (box covers, see box_cover.py)
 # ----------------------------------------------------------------------------------------------------------
 
-def _budget(n, target):
-    return int(math.floor((1 - target) * n))
+def dense_samples(mesh, n=N_DENSE):
+    S, _ = trimesh.sample.sample_surface(mesh, n, seed=SEED + 1)
+    return np.asarray(S, float)
 
 
-def capsule_eval(P, d, c, target, cyl=False):
-    """Best capsule (or cylinder) with axis direction d through c covering >= target of P: (volume, prim)."""
-    d = d / np.linalg.norm(d)
-    X = P - c
-    t = X @ d
-    rad = np.linalg.norm(X - np.outer(t, d), axis=1)
-    n = len(P)
-    k = _budget(n, target)
-    rs = np.quantile(rad, np.linspace(target, 1.0, 14))
-    best = (np.inf, None)
-    for r in rs:
-        ok = rad <= r + 1e-12
-        u = n - int(ok.sum())
-        kk = k - u
-        if kk < 0:
-            continue
-        if cyl:
-            lo_v = t[ok]
-            hi_v = t[ok]
-        else:
-            h = np.sqrt(np.maximum(r * r - rad[ok] ** 2, 0))
-            lo_v = t[ok] + h
-            hi_v = t[ok] - h
-        m = len(lo_v)
-        for f in (0.0, 0.25, 0.5, 0.75, 1.0):
-            k1 = int(round(kk * f))
-            k2 = kk - k1
-            a = np.partition(lo_v, k1)[k1]
-            b = np.partition(hi_v, m - 1 - k2)[m - 1 - k2]
-            L = max(b - a, 0.0)
-            vol = math.pi * r * r * L + (0.0 if cyl else 4 / 3 * math.pi * r ** 3)
-            if vol < best[0]:
-                mid = (a + b) / 2 if b >= a else (a + b) / 2
-                best = (vol, {"type": "cylinder" if cyl else "capsule", "pos": c + mid * d,
-                              "R": rot_with_z(d), "radius": float(r), "length": float(max(L, 1e-4))})
-    return best
+def box_prims(groups):
+    return [round_prim({"type": "box", "pos": Rf @ ((lo + hi) / 2), "R": Rf, "size": list(hi - lo)})
+            for gr in groups for Rf, lo, hi in gr]
 
 
-def box_eval(P, R, target, sym=False, step=0.0005):
-    """Greedy face peeling of the axis-aligned (in R) bounding box of P down to >= target coverage."""
-    Q = P @ R
-    n = len(Q)
-    k = _budget(n, target)
-    lo = Q.min(axis=0).copy()
-    hi = Q.max(axis=0).copy()
-    if sym:  # y-symmetric about 0 (R is a rotation about y)
-        m = max(-lo[1], hi[1])
-        lo[1], hi[1] = -m, m
-    inside = np.ones(n, bool)
-    removed = 0
-    while True:
-        ext = hi - lo
-        best = None
-        for ax in range(3):
-            area = np.prod(np.delete(ext, ax))
-            for side in (0, 1):
-                if ext[ax] <= 2 * step:
-                    continue
-                if sym and ax == 1:
-                    if side == 1:
-                        continue
-                    sl = inside & ((Q[:, 1] < lo[1] + step) | (Q[:, 1] > hi[1] - step))
-                    gain = 2 * step * area
-                else:
-                    sl = inside & ((Q[:, ax] < lo[ax] + step) if side == 0 else (Q[:, ax] > hi[ax] - step))
-                    gain = step * area
-                cnt = int(sl.sum())
-                if removed + cnt > k:
-                    continue
-                score = gain / (cnt + 0.5)
-                if best is None or score > best[0]:
-                    best = (score, ax, side, sl, cnt)
-        if best is None:
-            break
-        _, ax, side, sl, cnt = best
-        if sym and ax == 1:
-            lo[1] += step
-            hi[1] -= step
-        elif side == 0:
-            lo[ax] += step
-        else:
-            hi[ax] -= step
-        inside &= ~sl
-        removed += cnt
-    size = hi - lo
-    centre = R @ ((lo + hi) / 2)
-    return float(np.prod(size)), {"type": "box", "pos": centre, "R": R.copy(), "size": [float(s) for s in size]}
+def quick_overshoot(prims, surf):
+    """p95 and max (m) of the union's outer-surface distance to the dense samples `surf` (the fit's check;
+    the report uses evaluate())."""
+    X = outer_surface(prims)
+    d, _ = cKDTree(surf).query(X)
+    return float(np.quantile(d, 0.95)), float(d.max())
 
 
-def sphere_eval(P, c, target):
-    r = float(np.quantile(np.linalg.norm(P - c, axis=1), target))
-    return 4 / 3 * math.pi * r ** 3, {"type": "sphere", "pos": np.asarray(c, float), "R": np.eye(3), "radius": r}
-
-
-def Ry(a):
-    return rpy_to_R([0.0, a, 0.0])
-
-
-def fit_kind(P, kind, target, sym=False, refine=True):
-    """Minimum-volume primitive of `kind` covering >= target of P. Returns (volume, prim)."""
-    c0 = P.mean(axis=0)
-    if sym:
-        c0[1] = 0.0
-    C = np.cov((P - c0).T)
-    w, U = np.linalg.eigh(C)
-    pca = [U[:, i] for i in (2, 1, 0)]
-    frame = [np.eye(3)[:, i] for i in range(3)]
-    if kind == "sphere":
-        f = lambda x: sphere_eval(P, c0 + (np.array([x[0], 0.0, x[1]]) if sym else x), target)
-        x0 = np.zeros(2 if sym else 3)
-        if refine:
-            res = minimize(lambda x: f(x)[0], x0, method="Nelder-Mead",
-                           options={"xatol": 1e-4, "fatol": 1e-9, "maxiter": 300})
-            x0 = res.x
-        return f(x0)
-    if kind in ("capsule", "cylinder"):
-        cyl = kind == "cylinder"
-        best = (np.inf, None)
-        if sym:
-            # axis in the xz plane (angle th from x towards z) through (x, 0, z); or along y through (x, ?, z)
-            def f_xz(x):
-                d = np.array([math.cos(x[0]), 0.0, math.sin(x[0])])
-                c = c0 + np.array([x[1], 0.0, x[2]])
-                return capsule_eval(P, d, c, target, cyl)
-
-            def f_y(x):
-                return capsule_eval(P, np.array([0.0, 1.0, 0.0]), c0 + np.array([x[0], 0.0, x[1]]), target, cyl)
-
-            starts = [(f_xz, np.array([a, 0.0, 0.0])) for a in (0.0, math.pi / 2)]
-            for v in pca:
-                if abs(v[1]) < 0.9:
-                    starts.append((f_xz, np.array([math.atan2(v[2], v[0]), 0.0, 0.0])))
-            starts.append((f_y, np.zeros(2)))
-        else:
-            def mk(d0):
-                e1, e2 = perp_basis(d0)
-
-                def f(x):
-                    d = d0 + x[0] * e1 + x[1] * e2
-                    c = c0 + x[2] * e1 + x[3] * e2
-                    return capsule_eval(P, d, c, target, cyl)
-                return f
-            starts = [(mk(d), np.zeros(4)) for d in pca + frame]
-        scored = sorted(((f(x)[0], i) for i, (f, x) in enumerate(starts)))
-        for _, i in scored[: (2 if refine else 1)]:
-            f, x0 = starts[i]
-            x = x0
-            if refine:
-                res = minimize(lambda x: f(x)[0], x0, method="Nelder-Mead",
-                               options={"xatol": 1e-4, "fatol": 1e-10, "maxiter": 400})
-                x = res.x
-            r = f(x)
-            if r[0] < best[0]:
-                best = r
-        return best
-    if kind == "box":
-        best = (np.inf, None)
-        if sym:
-            f = lambda x: box_eval(P, Ry(x[0]), target, sym=True)
-            starts = [np.zeros(1)] + [np.array([math.atan2(-v[2], v[0])]) for v in pca if abs(v[1]) < 0.9]
-            scored = sorted((f(x)[0], i) for i, x in enumerate(starts))
-            x0 = starts[scored[0][1]]
-            if refine:
-                res = minimize(lambda x: f(x)[0], x0, method="Nelder-Mead",
-                               options={"xatol": 1e-3, "fatol": 1e-10, "maxiter": 60})
-                x0 = res.x if res.fun <= f(x0)[0] else x0
-            return f(x0)
-        Rs = [np.eye(3), U[:, ::-1] * np.array([1, 1, np.sign(np.linalg.det(U[:, ::-1]))])]
-        try:
-            obb = trimesh.bounds.oriented_bounds(P)[0]
-            Rs.append(np.linalg.inv(obb)[:3, :3])
-        except Exception:
-            pass
-        for R0 in Rs:
-            f = lambda x, R0=R0: box_eval(P, R0 @ rotvec(x), target)
-            x0 = np.zeros(3)
-            if refine:
-                res = minimize(lambda x: f(x)[0], x0, method="Nelder-Mead",
-                               options={"xatol": 1e-3, "fatol": 1e-10, "maxiter": 120})
-                x0 = res.x if res.fun <= f(x0)[0] else x0
-            r = f(x0)
-            if r[0] < best[0]:
-                best = r
-        return best
-    raise ValueError(kind)
-
-
-KINDS = ("capsule", "box", "sphere", "cylinder")
-
-
-def fit_best(P, target, sym, kinds=KINDS, refine=True):
-    best = (np.inf, None)
-    for k in kinds:
-        r = fit_kind(P, k, target, sym, refine)
-        if r[0] < best[0]:
-            best = r
-    return best
-
-
-def split_axes(P, sym):
-    if sym:
-        return [np.array([1.0, 0, 0]), np.array([0, 0, 1.0])]
-    w, U = np.linalg.eigh(np.cov((P - P.mean(0)).T))
-    axes = [U[:, 2], U[:, 1], np.eye(3)[0], np.eye(3)[1], np.eye(3)[2]]
-    return axes
-
-
-def fit_auto(P, target, sym, max_parts, kinds=KINDS, depth=0, keep=0.85):
-    """Single primitive, or a planar split into parts fitted recursively when the union volume of the parts
-    is at most `keep` times the single primitive's."""
-    single = fit_best(P, target, sym, kinds)
-    if max_parts <= 1 or len(P) < 400:
-        return single[0], [single[1]]
-    best_split = None
-    for ax in split_axes(P, sym):
-        t = P @ ax
-        for qf in (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8):
-            cut = np.quantile(t, qf)
-            A, B = P[t <= cut], P[t > cut]
-            if len(A) < 200 or len(B) < 200:
-                continue
-            va = fit_best(A, target, sym, kinds, refine=False)[0]
-            vb = fit_best(B, target, sym, kinds, refine=False)[0]
-            if best_split is None or va + vb < best_split[0]:
-                best_split = (va + vb, ax, cut)
-    if best_split is None or best_split[0] > keep * single[0]:
-        return single[0], [single[1]]
-    _, ax, cut = best_split
-    t = P @ ax
-    A, B = P[t <= cut], P[t > cut]
-    # distribute the remaining part budget: the bigger side may split again
-    va, pa = fit_auto(A, target, sym, max_parts - 1, kinds, depth + 1, keep) if max_parts > 2 else \
-        (lambda r: (r[0], [r[1]]))(fit_best(A, target, sym, kinds))
-    vb, pb = fit_auto(B, target, sym, max_parts - len(pa), kinds, depth + 1, keep) if max_parts - len(pa) > 1 else \
-        (lambda r: (r[0], [r[1]]))(fit_best(B, target, sym, kinds))
-    if va + vb > keep * single[0]:
-        return single[0], [single[1]]
-    return va + vb, pa + pb
-
-
-def subsample(X, n, rng):
-    if len(X) <= n:
-        return X
-    return X[np.sort(rng.choice(len(X), n, replace=False))]
-
-
-def fit_link(mesh, spec):
-    V, S = point_sets(mesh)
-    rng = np.random.default_rng(SEED)
-    P = np.vstack([subsample(V, N_FIT, rng), subsample(S, N_FIT, rng)])
+def fit_link(meshes, spec):
+    """Boxes covering every mesh of `meshes` [(mesh, m)], each mesh mapped into the fit's frame by the
+    diagonal m (ones, or the y-mirror for the right-side mesh of a mirrored pair). The reach is lowered until
+    the union's overshoot is within the goals on every mesh."""
     sym = spec.get("sym", False)
-    kind = spec.get("kind", "auto")
-    if kind == "auto":
-        _, prims = fit_auto(P, FIT_TARGET, sym, spec.get("max_parts", 2), keep=spec.get("keep", 0.85))
-    else:
-        prims = [fit_kind(P, kind, FIT_TARGET, sym)[1]]
-    prims = [round_prim(p) for p in prims]
-    # guarantee the final coverage on all vertices and samples
-    for _ in range(100):
-        cv = coverage(prims, V)
-        cs = coverage(prims, S)
-        if cv >= VERTEX_TARGET and cs >= VERTEX_TARGET:
+    kinds = [[], [], [], []]  # vertices, samples, dense samples, interior voxel centres
+    surfaces = []
+    for mesh, m in meshes:
+        V, S = point_sets(mesh)
+        D = dense_samples(mesh)
+        for k, X in enumerate((V, S, D, box_cover.interior_points(np.vstack([V, S, D]), PITCH))):
+            kinds[k].append(X * m)
+        surfaces.append(D * m)
+    kinds = [np.vstack(x) for x in kinds]
+    if sym:
+        kinds = [np.vstack([x, x * box_cover.MIRROR]) for x in kinds]
+    Q = np.vstack(kinds)
+    half = np.concatenate([np.zeros(len(Q) - len(kinds[3])), np.full(len(kinds[3]), PITCH * math.sqrt(3) / 2)])
+    ends = np.cumsum([len(x) for x in kinds])
+    spans = list(zip(ends - [len(x) for x in kinds], ends, COVER_TARGETS))
+    leave = lambda c: all(c[a:b].mean() >= t for a, b, t in spans if b > a)
+    for reach in spec.get("reach", REACHES):
+        groups, covered = box_cover.cover(Q, surfaces, reach, PITCH, sym, leave=leave)
+        assert leave(covered), (reach, [covered[a:b].mean() for a, b, _ in spans])
+        prims = box_prims(box_cover.shrink(groups, Q[covered], half[covered], sym))
+        over = [quick_overshoot(prims, s) for s in surfaces]
+        print(f"    reach {reach * 1e3:.0f} mm: {len(prims)} boxes, overshoot p95 / max "
+              + ", ".join(f"{p * 1e3:.1f} / {x * 1e3:.1f}" for p, x in over) + " mm", flush=True)
+        if all(p <= P95_GOAL and x <= MAX_GOAL for p, x in over):
             break
-        prims = [round_prim(inflate(p, 0.0005)) for p in prims]
     return prims
 
 # ----------------------------------------------------------------------------------------------------------
@@ -862,19 +635,27 @@ def dist_to_surface(mesh, X, n_dense=400000, n_exact=400):
     return d
 
 
+def outer_surface(prims):
+    """Points on the primitives' surfaces (2 mm grid) that lie inside no other primitive of the link."""
+    surf = []
+    boxes = [prim_aabb(p) for p in prims]
+    for i, p in enumerate(prims):
+        X = prim_surface(p)
+        lo, hi = boxes[i]
+        others = [q for j, q in enumerate(prims)
+                  if j != i and np.all(boxes[j][0] <= hi) and np.all(boxes[j][1] >= lo)]
+        if others:
+            X = X[union_sdf(others, X) > 1e-9]
+        surf.append(X)
+    return np.vstack(surf)
+
+
 def evaluate(prims, mesh):
     V, S = point_sets(mesh)
     sdfV = union_sdf(prims, V)
     hull = mesh.convex_hull.volume
     # overshoot: points on the union's outer surface, distance to the mesh surface
-    surf = []
-    for i, p in enumerate(prims):
-        X = prim_surface(p)
-        others = [q for j, q in enumerate(prims) if j != i]
-        if others:
-            X = X[union_sdf(others, X) > 1e-9]
-        surf.append(X)
-    X = np.vstack(surf)
+    X = outer_surface(prims)
     d = dist_to_surface(mesh, X)
     uv = np.maximum(sdfV, 0)
     vol = union_volume(prims)
@@ -1149,30 +930,32 @@ def floor_cm(x):
 # ----------------------------------------------------------------------------------------------------------
 
 def build_fit_table(orig, cfg):
-    """Fit left/central links, derive right links; returns {link: prims}, {link: info}."""
+    """Fit left/central links, derive right links; returns {link: prims}, {link: info}. A left link's fit
+    covers the right link's mesh too (mirrored into the left frame, or as is when both share one mesh file),
+    so the derived right-side primitives cover their own mesh."""
     fits, info = {}, {}
     for link, spec in cfg["fit"].items():
         mesh = link_mesh(orig, link, spec.get("merge", ()))
-        print(f"  fitting {link} ({spec.get('kind')}) ...", flush=True)
-        fits[link] = fit_link(mesh, spec)
-        info[link] = {"spec": spec, "derived_from": None}
+        print(f"  fitting {link} ...", flush=True)
+        meshes = [(mesh, np.ones(3))]
+        rl = same = None
         if link.startswith("left_"):
             rl = "right_" + link[len("left_"):]
-            lfile = [p for _, p, _ in orig.visual_meshes[link]]
-            rfile = [p for _, p, _ in orig.visual_meshes[rl]]
-            if lfile == rfile:
+            same = [p for _, p, _ in orig.visual_meshes[link]] == [p for _, p, _ in orig.visual_meshes[rl]]
+            if not same:
+                meshes.append((link_mesh(orig, rl, spec.get("merge", ())), box_cover.MIRROR))
+        fits[link] = fit_link(meshes, spec)
+        info[link] = {"spec": spec, "derived_from": None}
+        if rl is not None:
+            if same:
                 fits[rl] = [dict(p) for p in fits[link]]
                 info[rl] = {"spec": spec, "derived_from": f"{link} (same mesh file)"}
             else:
                 fits[rl] = [round_prim(mirror_prim(p)) for p in fits[link]]
                 info[rl] = {"spec": spec, "derived_from": f"{link} (mirrored y -> -y)"}
-            # make sure the derived primitives cover the right mesh too
-            rmesh = link_mesh(orig, rl, spec.get("merge", ()))
-            V, S = point_sets(rmesh)
-            for _ in range(100):
-                if coverage(fits[rl], V) >= VERTEX_TARGET and coverage(fits[rl], S) >= VERTEX_TARGET:
-                    break
-                fits[rl] = [round_prim(inflate(p, 0.0005)) for p in fits[rl]]
+    for link, prims in fits.items():
+        V, S = point_sets(link_mesh(orig, link, info[link]["spec"].get("merge", ())))
+        assert coverage(prims, V) >= VERTEX_TARGET and coverage(prims, S) >= VERTEX_TARGET, link
     return fits, info
 
 
@@ -1267,7 +1050,7 @@ def run_robot(robot, src_root, capsules_as_cylinders=False):
     assert free_n[0][0] > 0 and free_0[0][0] > 0, (free_n[:3], free_0[:3])
 
     summary = {
-        "robot": robot, "source": cfg["src"], "fit_target": FIT_TARGET, "vertex_target": VERTEX_TARGET,
+        "robot": robot, "source": cfg["src"], "fit": {"pitch": PITCH, "reaches": list(REACHES), "cover_targets": list(COVER_TARGETS)}, "vertex_target": VERTEX_TARGET,
         "links": report,
         "standing_base_height": h,
         "footprint_extent_of_body": {"min": fp_lo.tolist(), "max": fp_hi.tolist()},
@@ -1299,6 +1082,8 @@ def totals(summary):
         "mean_vertex_coverage": float(np.mean([l["vertex_coverage"] for l in L])),
         "max_overshoot_mm": max(l["max_overshoot_mm"] for l in L),
         "median_max_overshoot_mm": float(np.median([l["max_overshoot_mm"] for l in L])),
+        "max_p95_overshoot_mm": max(l["p95_overshoot_mm"] for l in L),
+        "mean_p95_overshoot_mm": float(np.mean([l["p95_overshoot_mm"] for l in L])),
         "volume_ratio": sum(l["primitive_volume_cm3"] for l in L) / sum(l["hull_volume_cm3"] for l in L),
     }
 
@@ -1307,9 +1092,13 @@ def write_md(path, robot, cfg, s):
     t = totals(s)
     L = [f"# Collision fit: {robot} ({cfg['title']})", "",
          "Generated by `robots/tools/fit_primitives.py` (do not edit). Frames: each link's own frame.", "",
-         f"- Fit target: each part's primitive covers >= {FIT_TARGET:.1%} of its fitting points (vertices + "
-         f"{N_SAMPLES} area-uniform surface samples); final primitives inflated until >= {VERTEX_TARGET:.0%} of "
-         "vertices and of samples are covered.",
+         f"- Fit: boxes of whole voxels ({PITCH * 1e3:g} mm, in the link frame or turned 45 deg about one of its axes), "
+         "each voxel within the allowed reach of the mesh surface or inside the part, chosen greedily to cover the "
+         f"mesh vertices, {N_SAMPLES} + {N_DENSE} area-uniform surface samples and the enclosed interior, then "
+         "shrunk to the points only they cover; the reach is lowered "
+         f"({', '.join(f'{r * 1e3:g}' for r in REACHES)} mm) until the overshoot is within "
+         f"{P95_GOAL * 1e3:g} mm (p95) / {MAX_GOAL * 1e3:g} mm (max). Coverage checked >= {VERTEX_TARGET:.0%} of "
+         "vertices and of samples.",
          "- **coverage**: fraction of the link mesh's vertices inside the union of its primitives.",
          "- **max uncov.**: largest distance of a vertex outside the primitives.",
          "- **overshoot**: distance from points sampled on the primitives' outer surface (2 mm grid, points inside "
@@ -1329,6 +1118,14 @@ def write_md(path, robot, cfg, s):
         L.append(f"| `{link}`{note} | {prims} | {r['vertex_coverage']:.3f} | {r['max_uncovered_mm']:.1f} | "
                  f"{r['max_overshoot_mm']:.1f} / {r['p95_overshoot_mm']:.1f} | {r['primitive_volume_cm3']:.0f} | "
                  f"{r['hull_volume_cm3']:.0f} | {r['volume_ratio']:.2f} |")
+    L += ["", "## Overshoot per link", "",
+          "Distance from the union's outer surface to the mesh surface (mm), and beyond the mesh's convex hull.", "",
+          "| link | boxes | p95 | max | p95 beyond hull | max beyond hull |", "|---|---|---|---|---|---|"]
+    for link, r in s["links"].items():
+        L.append(f"| `{link}` | {len(r['primitives'])} | {r['p95_overshoot_mm']:.1f} | {r['max_overshoot_mm']:.1f} | "
+                 f"{r['p95_overshoot_hull_mm']:.1f} | {r['max_overshoot_hull_mm']:.1f} |")
+    L.append(f"| all links | {t['primitives']} | worst {t['max_p95_overshoot_mm']:.1f}, mean {t['mean_p95_overshoot_mm']:.1f} | "
+             f"worst {t['max_overshoot_mm']:.1f} | | |")
     merged = [f"`{l}` <- {', '.join(r['meshes'])}" for l, r in s["links"].items() if len(r["meshes"]) > 1]
     L += ["", "Links fitted to several meshes (fixed decorative children merged): " + ("; ".join(merged) or "none"), ""]
     L += ["## Self-collision analysis", "",
