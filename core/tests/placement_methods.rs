@@ -248,3 +248,24 @@ fn evaluate_placement_walks_every_port_in_order() {
     });
     assert_eq!(stopped, Err(2));
 }
+
+/// Regression: the heuristic's search for the nearest admissible base passed the ring radius as
+/// the base's relative height, so no base was ever admissible under the 3D stance rule.
+#[test]
+fn the_heuristic_moves_its_base_to_the_nearest_admissible_stance() {
+    use trocar::task::base_region::BaseRegion;
+    let g1 = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 40, 3);
+    let problem = Problem::new(&p, vec![&g1, &g1], &t).unwrap();
+    let h = plan(&problem, &small_opts(Method::Heuristic)).unwrap();
+    assert!(h.feasible(), "{:?}", h.status);
+    let region = BaseRegion::for_robot(&p, t.h0, &g1.robot.config)
+        .unwrap()
+        .with_body(&g1.robot, &p);
+    for x in &h.humanoids {
+        assert!(region.admits_at(&x.base.pose(), h.table_height), "{x:?}");
+    }
+    // The formula's bases stand under the table: both were moved, and say so.
+    assert!(h.humanoids.iter().all(|x| x.note.is_some()));
+}

@@ -26,7 +26,7 @@ use super::evaluate::{EvalOptions, Evaluator, IkEvaluator};
 use super::exact::{coarse_scan, search, Candidate, Feasible, HumanoidObjective};
 use super::exact_planner::{candidate_base, combo_clear};
 use super::method::{HumanoidPlacement, Method, Placement, PlanOptions, Problem, Status};
-use super::setup::{coverage, infeasible, objective_on, port_list, setups, Setup};
+use super::setup::{coverage, index_tuples, infeasible, objective_on, port_list, setups, Setup};
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
 use crate::robot::Side;
@@ -206,19 +206,7 @@ impl Search<'_> {
 
     /// The best clear combination of the humanoids' shortlists at table height `h`.
     fn best_combo(&self, per: &[Vec<Scored>], h: f64) -> Option<Vec<Scored>> {
-        let mut combos: Vec<Vec<usize>> = vec![vec![]];
-        for c in per {
-            combos = combos
-                .into_iter()
-                .flat_map(|prefix| {
-                    (0..c.len()).map(move |k| {
-                        let mut v = prefix.clone();
-                        v.push(k);
-                        v
-                    })
-                })
-                .collect();
-        }
+        let mut combos = index_tuples(per.iter().map(Vec::len));
         let pick = |idx: &[usize]| -> Vec<Scored> {
             idx.iter().enumerate().map(|(hi, &k)| per[hi][k]).collect()
         };

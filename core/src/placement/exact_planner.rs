@@ -9,7 +9,8 @@ use super::exact::{
 use super::heuristic::plan_heuristic;
 use super::method::{HumanoidPlacement, Method, Placement, PlanOptions, Problem, Status};
 use super::setup::{
-    cells, coverage, decoded, infeasible, objective, objective_on, placed, port_list, setups, Setup,
+    cells, coverage, decoded, index_tuples, infeasible, objective, objective_on, placed, port_list,
+    setups, Setup,
 };
 use super::targets::PortTargets;
 use super::PlacementError;
@@ -259,19 +260,7 @@ fn best_combo(
     eo: &ExactOptions,
 ) -> Option<(f64, Vec<Candidate>)> {
     // Enumerate index tuples by total score (small lists: at most keep^n).
-    let mut combos: Vec<Vec<usize>> = vec![vec![]];
-    for c in per {
-        combos = combos
-            .into_iter()
-            .flat_map(|prefix| {
-                (0..c.len()).map(move |k| {
-                    let mut v = prefix.clone();
-                    v.push(k);
-                    v
-                })
-            })
-            .collect();
-    }
+    let mut combos = index_tuples(per.iter().map(Vec::len));
     let total = |idx: &[usize]| {
         idx.iter()
             .enumerate()

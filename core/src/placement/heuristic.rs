@@ -195,13 +195,13 @@ fn nearest_feasible(
     let step = 0.01;
     let rings = (radius / step).ceil() as usize;
     for k in 1..=rings {
-        let r = k as f64 * step;
-        let n = ((std::f64::consts::TAU * r / step).ceil() as usize).max(8);
+        let ring = k as f64 * step;
+        let n = ((std::f64::consts::TAU * ring / step).ceil() as usize).max(8);
         for j in 0..n {
             let a = std::f64::consts::TAU * j as f64 / n as f64;
-            let (x, y) = (x0 + r * a.cos(), y0 + r * a.sin());
+            let (x, y) = (x0 + ring * a.cos(), y0 + ring * a.sin());
             if f.ok(x, y, yaw, r) {
-                return Some((x, y, r));
+                return Some((x, y, ring));
             }
         }
     }

@@ -276,3 +276,22 @@ pub(crate) fn objective_on<'a>(
         balance,
     }
 }
+
+/// Every tuple (k_0, …, k_{n−1}) with k_i < lens[i], in lexicographic order (one candidate per
+/// humanoid).
+pub(crate) fn index_tuples(lens: impl Iterator<Item = usize>) -> Vec<Vec<usize>> {
+    let mut out: Vec<Vec<usize>> = vec![vec![]];
+    for n in lens {
+        out = out
+            .into_iter()
+            .flat_map(|prefix| {
+                (0..n).map(move |k| {
+                    let mut v = prefix.clone();
+                    v.push(k);
+                    v
+                })
+            })
+            .collect();
+    }
+    out
+}
