@@ -13,9 +13,9 @@
 //!
 //! ```
 //! use nalgebra::{Isometry3, Translation3, UnitQuaternion};
-//! use trocar::robot::Robot;
+//! use trocar::robot::{resolve_robot, Robot};
 //! use trocar::task::{procedure::Procedure, stance::{StanceBody, StanceScene}};
-//! let robot = Robot::load_named("g1").unwrap();
+//! let robot = Robot::load(&resolve_robot("g1").unwrap()).unwrap();
 //! let body = StanceBody::new(&robot);
 //! let scene = StanceScene::new(&Procedure::load_named("cholecystectomy").unwrap());
 //! let z = robot.config.standing_base_height;

@@ -8,7 +8,9 @@
 //!
 //! ```
 //! use trocar::task::table::{Solid, Table, TableTop};
-//! let table = Table { top: TableTop { length: 2.0, width: 0.5, thickness: 0.1 }, height_range: [0.6, 1.0], default_height: 0.8, tilt: 0.3 };
+//! let top = TableTop { length: 2.0, width: 0.5, thickness: 0.1 };
+//! let table = Table { top, height_range: [0.6, 1.0], default_height: 0.8, tilt: 0.3, base: Table::default_base(&top, 0.8) };
+//! assert!(!table.base.contains(&[0.0, 0.0, -0.05].into())); // the pedestal starts below the top
 //! let w = table.world_from_table(0.8).unwrap();
 //! let head = w * nalgebra::Point3::new(1.0, 0.0, 0.0);
 //! assert!(head.z < 0.8); // Trendelenburg: head down
