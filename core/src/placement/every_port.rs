@@ -25,8 +25,8 @@
 use super::evaluate::{EvalOptions, Evaluator, IkEvaluator};
 use super::exact::{coarse_scan, search, Candidate, Feasible, HumanoidObjective};
 use super::exact_planner::{candidate_base, combo_clear};
-use super::method::{HumanoidPlacement, Method, Placement, PlanOptions, Problem, Status};
-use super::setup::{coverage, index_tuples, infeasible, objective_on, port_list, setups, Setup};
+use super::method::{Method, Placement, PlanOptions, Problem, Status};
+use super::setup::{index_tuples, infeasible, objective_on, placed_candidate, setups, Setup};
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
 use crate::robot::Side;
@@ -72,6 +72,9 @@ struct Scored {
     cand: Candidate,
     reach: [Option<f64>; 2],
 }
+
+/// Planar base poses (x, y, ψ).
+type Starts = Vec<(f64, f64, f64)>;
 
 /// (worst, mean) of a set of port reaches; empty sets score (0, 0).
 fn key(reaches: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -151,33 +154,35 @@ impl Search<'_> {
         }
     }
 
-    /// The worst humanoid's best coarse-scan score at table-height index `i`.
-    fn height_score(&self, i: usize) -> f64 {
+    /// The coarse scan at table-height index `i`: the worst humanoid's best score, and each
+    /// humanoid's best starts (the shortlist's seeds at that height).
+    fn height_scan(&self, i: usize) -> (f64, Vec<Starts>) {
         let mut worst = f64::INFINITY;
+        let mut starts = Vec::new();
         for (hi, hm) in self.humanoids.iter().enumerate() {
             let g = &hm.setup.grid;
             let h = g.table_heights[i];
             let r = g.standing_z - g.crouches[0] - h;
-            let cells: Vec<(f64, f64, f64)> =
-                (0..g.planar_len()).map(|m| g.planar_pose(m)).collect();
+            let cells: Starts = (0..g.planar_len()).map(|m| g.planar_pose(m)).collect();
             let feas = self.feasible(hi, h, &[]);
-            let best = coarse_scan(&hm.coarse, &feas, &cells, r, 1)
+            let best = coarse_scan(&hm.coarse, &feas, &cells, r, self.opts.exact.shortlist);
+            let score = best
                 .first()
                 .map_or(0.0, |&(x, y, yaw)| hm.coarse.evaluate(x, y, yaw, r).score);
-            worst = worst.min(best);
+            worst = worst.min(score);
+            starts.push(best);
         }
-        worst
+        (worst, starts)
     }
 
-    /// Shortlisted bases of humanoid `hi` at table height `h`, IK-scored, best first.
-    fn shortlist(&self, hi: usize, h: f64) -> Vec<Scored> {
+    /// Shortlisted bases of humanoid `hi` at table height `h` from the coarse scan's `starts`,
+    /// IK-scored, best first.
+    fn shortlist(&self, hi: usize, h: f64, starts: &[(f64, f64, f64)]) -> Vec<Scored> {
         let hm = &self.humanoids[hi];
         let g = &hm.setup.grid;
         let eo = &self.opts.exact;
         let r = g.standing_z - g.crouches[0] - h;
         let feas = self.feasible(hi, h, &[]);
-        let cells: Vec<(f64, f64, f64)> = (0..g.planar_len()).map(|m| g.planar_pose(m)).collect();
-        let starts = coarse_scan(&hm.coarse, &feas, &cells, r, eo.shortlist);
         let step = self.opts.grid.step;
         let yaw_step = self.opts.grid.yaw_step_deg.to_radians();
         let search_opts = super::exact::ExactOptions {
@@ -187,7 +192,7 @@ impl Search<'_> {
         let (found, _) = search(
             &hm.objective,
             &feas,
-            &starts,
+            starts,
             r,
             step,
             yaw_step,
@@ -285,16 +290,21 @@ impl Search<'_> {
     }
 }
 
-/// The table-height indices to search, best first.
-fn ranked_heights(search: &Search, n: usize) -> Vec<usize> {
+/// The table-height indices to search, best first, with each humanoid's coarse-scan starts there.
+fn ranked_heights(search: &Search, n: usize) -> Vec<(usize, Vec<Starts>)> {
     let heights = search.humanoids[0].setup.grid.table_heights.len();
-    let mut scored: Vec<(f64, usize)> = (0..heights).map(|i| (search.height_score(i), i)).collect();
+    let mut scored: Vec<(f64, usize, Vec<Starts>)> = (0..heights)
+        .map(|i| {
+            let (score, starts) = search.height_scan(i);
+            (score, i, starts)
+        })
+        .collect();
     scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     scored
         .into_iter()
         .filter(|s| s.0 > 0.0)
         .take(n.max(1))
-        .map(|s| s.1)
+        .map(|s| (s.1, s.2))
         .collect()
 }
 
@@ -366,10 +376,10 @@ fn plan_assigned_scored(
         spacing: p.room.robot_spacing,
     };
     let mut best: Option<(f64, Vec<Scored>)> = None;
-    for i in ranked_heights(&search, eo.table_heights) {
+    for (i, starts) in ranked_heights(&search, eo.table_heights) {
         let h = setups[0].grid.table_heights[i];
         let per: Vec<Vec<Scored>> = (0..setups.len())
-            .map(|hi| search.shortlist(hi, h))
+            .map(|hi| search.shortlist(hi, h, &starts[hi]))
             .collect();
         if per.iter().any(|c| c.is_empty()) {
             continue;
@@ -398,19 +408,8 @@ fn plan_assigned_scored(
         .zip(&combo)
         .enumerate()
         .map(|(hi, (s, sc))| {
-            let c = sc.cand;
-            let mounts = [s.mounts.mounts[c.mounts[0]], s.mounts.mounts[c.mounts[1]]];
-            let base = candidate_base(&c, table_height);
-            HumanoidPlacement {
-                humanoid: hi,
-                robot: s.model.name().to_string(),
-                base: base.into(),
-                mounts,
-                ports: port_list(s),
-                score: Some(key(sc.reach.iter().flatten().copied()).0),
-                map_coverage: coverage(s, h0, &base, table_height, &mounts),
-                note: None,
-            }
+            let worst = key(sc.reach.iter().flatten().copied()).0;
+            placed_candidate(hi, s, &sc.cand, table_height, h0, worst)
         })
         .collect();
     let placement = Placement {

@@ -7,9 +7,9 @@ use super::exact::{
     Feasible, HumanoidObjective,
 };
 use super::heuristic::plan_heuristic;
-use super::method::{HumanoidPlacement, Method, Placement, PlanOptions, Problem, Status};
+use super::method::{Method, Placement, PlanOptions, Problem, Status};
 use super::setup::{
-    cells, coverage, decoded, index_tuples, infeasible, objective, objective_on, placed, port_list,
+    cells, decoded, index_tuples, infeasible, objective, objective_on, placed, placed_candidate,
     setups, Setup,
 };
 use super::targets::PortTargets;
@@ -174,25 +174,7 @@ pub(crate) fn plan_exact(
         .iter()
         .zip(&combo)
         .enumerate()
-        .map(|(hi, (s, c))| {
-            let mounts = [s.mounts.mounts[c.mounts[0]], s.mounts.mounts[c.mounts[1]]];
-            let base = BasePose {
-                x: c.x,
-                y: c.y,
-                z: c.r + table_height,
-                yaw: c.yaw,
-            };
-            HumanoidPlacement {
-                humanoid: hi,
-                robot: s.model.name().to_string(),
-                base: base.into(),
-                mounts,
-                ports: port_list(s),
-                score: Some(c.score),
-                map_coverage: coverage(s, h0, &base, table_height, &mounts),
-                note: None,
-            }
-        })
+        .map(|(hi, (s, c))| placed_candidate(hi, s, c, table_height, h0, c.score))
         .collect();
     Ok(Placement {
         method: Method::Exact,

@@ -4,9 +4,10 @@
 use super::base_grid::BaseGrid;
 use super::decode::{best_per_cell, CellBest, HumanoidCells};
 use super::exact::{
-    humanoid_capsules, robots_clear, ArmObjective, ExactOptions, HumanoidObjective, PlacedHumanoid,
+    humanoid_capsules, robots_clear, ArmObjective, Candidate, ExactOptions, HumanoidObjective,
+    PlacedHumanoid,
 };
-use super::method::{Method, Placement, PlanOptions, Problem, Status};
+use super::method::{HumanoidPlacement, Method, Placement, PlanOptions, Problem, Status};
 use super::mount::{Mount, MountSet};
 use super::targets::PortTargets;
 use super::vote::{vote_with, voters, ScoreMatrix, VoteInput};
@@ -294,4 +295,33 @@ pub(crate) fn index_tuples(lens: impl Iterator<Item = usize>) -> Vec<Vec<usize>>
             .collect();
     }
     out
+}
+
+/// Humanoid `hi`'s result at a search candidate with the table at `table_height`: its base, best
+/// mounts, ports, the method's `score` and the map coverage there.
+pub(crate) fn placed_candidate(
+    hi: usize,
+    s: &Setup,
+    c: &Candidate,
+    table_height: f64,
+    h0: f64,
+    score: f64,
+) -> HumanoidPlacement {
+    let mounts = [s.mounts.mounts[c.mounts[0]], s.mounts.mounts[c.mounts[1]]];
+    let base = BasePose {
+        x: c.x,
+        y: c.y,
+        z: c.r + table_height,
+        yaw: c.yaw,
+    };
+    HumanoidPlacement {
+        humanoid: hi,
+        robot: s.model.name().to_string(),
+        base: base.into(),
+        mounts,
+        ports: port_list(s),
+        score: Some(score),
+        map_coverage: coverage(s, h0, &base, table_height, &mounts),
+        note: None,
+    }
 }
