@@ -23,7 +23,7 @@
 //! and the best is planned again in full; the chosen assignment is each humanoid's `ports`.
 
 use super::evaluate::{EvalOptions, Evaluator, IkEvaluator};
-use super::exact::{coarse_scan, search, Candidate, Feasible, HumanoidObjective};
+use super::exact::{coarse_scan, search, wrap, Candidate, Feasible, HumanoidObjective};
 use super::exact_planner::{candidate_base, combo_clear};
 use super::method::{Method, Placement, PlanOptions, Problem, Status};
 use super::setup::{index_tuples, infeasible, objective_on, placed_candidate, setups, Setup};
@@ -271,7 +271,7 @@ impl Search<'_> {
                     (0.0, 0.0, dy),
                     (0.0, 0.0, -dy),
                 ] {
-                    let (x, y, yaw) = (c.x + dx, c.y + ddy, c.yaw + dyaw);
+                    let (x, y, yaw) = (c.x + dx, c.y + ddy, wrap(c.yaw + dyaw));
                     if !feas.ok(x, y, yaw, c.r) {
                         continue;
                     }

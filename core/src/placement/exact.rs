@@ -289,7 +289,8 @@ impl Feasible<'_> {
     }
 }
 
-fn wrap(a: f64) -> f64 {
+/// An angle in (−π, π].
+pub(crate) fn wrap(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     let x = (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI;
     if x <= -std::f64::consts::PI {

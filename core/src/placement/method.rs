@@ -6,10 +6,11 @@
 //! | `base` | votes H with the default mount only, decode | *Optimize Base* |
 //! | `base-mount` | votes H over the mount set, decode (eq. decode_bimanual) | *Optimize Base+Mount* |
 //! | `exact` | exact objective, coarse-to-fine search, joint placement ([`super::exact`]) | beyond |
+//! | `every-port` (default) | worst port first, IK in the loop, open assignments ([`super::every_port`]) | beyond |
 //!
 //! Options ([`PlanOptions`]) deserialize from YAML or JSON, e.g.
 //! ```yaml
-//! method: base-mount      # heuristic | base | base-mount | exact
+//! method: every-port      # every-port | exact | base-mount | base | heuristic
 //! optimization_samples: 300
 //! grid: { step: 0.05, yaw_step_deg: 10, height_step: 0.04 }
 //! mounts: { range_deg: 30, step_deg: 15 }
