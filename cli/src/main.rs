@@ -35,6 +35,8 @@ enum Command {
     Procedure(cmd::procedure::ProcedureCmd),
     /// Place the humanoids of a procedure (base, table height, tool mounts) and verify reach by IK.
     Place(cmd::place::PlaceArgs),
+    /// Position-only bound of the worst port's reach over every admissible stance (no maps).
+    Bound(cmd::bound::BoundArgs),
     /// Regenerate the reference's Table II on our models; writes report/.
     Reproduce(cmd::reproduce::ReproduceArgs),
 }
@@ -55,6 +57,7 @@ fn main() {
         Command::Capmap(c) => cmd::capmap::run(c),
         Command::Procedure(c) => cmd::procedure::run(c),
         Command::Place(a) => cmd::place::run(a),
+        Command::Bound(a) => cmd::bound::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
     };
     if let Err(e) = result {

@@ -484,3 +484,71 @@ fn every_port_is_the_default_and_short_ports_are_explained() {
         }
     }
 }
+
+#[test]
+fn bound_json_contract_and_bad_options() {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let cfg = dir.join("bound-coarse.yaml");
+    std::fs::write(&cfg, "step: 0.12\nyaw_step_deg: 30\nheight_step: 0.2\n").unwrap();
+    let v = json(&[
+        "bound",
+        "--procedure",
+        "inguinal_hernia",
+        "--robots",
+        "h1_2,h1_2",
+        "--samples",
+        "12",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+    ]);
+    let a = &v["assignments"][0];
+    let worst = a["worst"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&worst), "{v}");
+    let hs = a["humanoids"].as_array().unwrap();
+    assert_eq!(hs.len(), 2);
+    // The procedure's figure is its worst humanoid's, and each humanoid's its worst port's.
+    let min_h = hs
+        .iter()
+        .map(|h| h["worst"].as_f64().unwrap())
+        .fold(1.0, f64::min);
+    assert_eq!(worst, min_h);
+    for h in hs {
+        let ports = h["ports"].as_array().unwrap();
+        assert!(!ports.is_empty(), "{h}");
+        let min_p = ports
+            .iter()
+            .map(|p| p["reach"].as_f64().unwrap())
+            .fold(1.0, f64::min);
+        if h["proven"].as_bool().unwrap() {
+            assert_eq!(h["worst"].as_f64().unwrap(), min_p, "{h}");
+        }
+        assert!(h["base"]["yaw"].as_f64().is_some(), "{h}");
+    }
+    let bad = dir.join("bound-bad.yaml");
+    std::fs::write(&bad, "step: .nan\n").unwrap();
+    refused(
+        &[
+            "bound",
+            "--procedure",
+            "inguinal_hernia",
+            "--robots",
+            "h1_2,h1_2",
+            "--config",
+            bad.to_str().unwrap(),
+        ],
+        "bound.step",
+    );
+    refused(
+        &[
+            "bound",
+            "--procedure",
+            "inguinal_hernia",
+            "--robots",
+            "h1_2",
+            "--samples",
+            "10",
+        ],
+        "robot",
+    );
+}

@@ -122,7 +122,14 @@ fn an_open_assignment_is_chosen_by_the_planner() {
     assert_eq!(p.assignments(2, true).unwrap().len(), 2);
     let t = targets(&p, 60, 3);
     let problem = Problem::new(&p, vec![&g1, &g1], &t).unwrap();
-    let chosen = plan(&problem, &opts(Method::EveryPort)).unwrap();
+    // The fixture: with the reference's narrow mount set, the arm matters for ports 3 and 4 (the
+    // wide set of every-port can turn the tool to either arm).
+    let narrow = || {
+        let mut o = opts(Method::EveryPort);
+        o.every_port.mounts = o.mounts.clone();
+        o
+    };
+    let chosen = plan(&problem, &narrow()).unwrap();
     assert!(chosen.feasible());
     let h1 = &chosen.humanoids[1];
     let mut ports = h1.ports.clone();
@@ -142,7 +149,7 @@ fn an_open_assignment_is_chosen_by_the_planner() {
     );
     let fixed = plan(
         &Problem::new(&shipped, vec![&g1, &g1], &targets(&shipped, 60, 3)).unwrap(),
-        &opts(Method::EveryPort),
+        &narrow(),
     )
     .unwrap();
     let eval_set = targets(&p, 200, 99);

@@ -150,3 +150,34 @@ fn two_robots_keep_their_bodies_apart() {
     assert_eq!(r.clear_of(&a, &r, &b(0.7), 0.1), clear(0.7));
     assert_eq!(r.clear_of(&a, &r, &b(0.3), 0.1), clear(0.3));
 }
+
+#[test]
+fn a_tool_shaft_through_the_body_is_caught() {
+    let robot = g1();
+    let body = StanceBody::new(&robot);
+    use nalgebra::Vector3;
+    // A shaft across the torso in front of the shoulders (B: x forward, z up), at chest height.
+    let through = body.segment_contact(
+        &Vector3::new(0.0, -0.4, 0.25),
+        &Vector3::new(0.0, 0.4, 0.25),
+        0.005,
+    );
+    assert!(
+        through.is_some(),
+        "a shaft through the chest was not caught"
+    );
+    // The same shaft half a metre in front of the robot touches nothing.
+    let ahead = body.segment_contact(
+        &Vector3::new(0.5, -0.4, 0.25),
+        &Vector3::new(0.5, 0.4, 0.25),
+        0.005,
+    );
+    assert_eq!(ahead, None);
+    // A shaft through the pelvis, front to back.
+    let pelvis = body.segment_contact(
+        &Vector3::new(-0.3, 0.0, 0.0),
+        &Vector3::new(0.3, 0.0, 0.0),
+        0.005,
+    );
+    assert!(pelvis.is_some());
+}

@@ -84,6 +84,9 @@ pub struct EvalOptions {
     pub continuous_roll: bool,
     /// Continuous-roll pass: starts per target still failed.
     pub roll_attempts: usize,
+    /// Radius of the tool shafts (m): a tool-base candidate whose shaft passes through the robot's
+    /// own body (arms excluded) is not reachable. Needs the tools ([`IkEvaluator::with_tools`]).
+    pub shaft_radius: f64,
 }
 
 impl Default for EvalOptions {
@@ -100,6 +103,7 @@ impl Default for EvalOptions {
             neighbour_passes: 2,
             continuous_roll: true,
             roll_attempts: 8,
+            shaft_radius: 0.005,
         }
     }
 }
@@ -530,6 +534,38 @@ impl<S: IkSolver> IkEvaluator<S> {
     }
 }
 
+impl<S: IkSolver> IkEvaluator<S> {
+    /// The first `n` targets of `port` without the tool-base candidates whose shaft passes through
+    /// the robot's own body at `shifted` (ᴮT_W at the table height); None when the port's tool is
+    /// not known.
+    fn shaft_clear_candidates(
+        &self,
+        arm: &ArmModel,
+        port: &PortTargets,
+        n: usize,
+        shifted: &Isometry3<f64>,
+    ) -> Option<PortTargets> {
+        let tool = self.tools.get(&port.tool)?;
+        let (length, radius) = (tool.shaft_length, self.opts.shaft_radius);
+        let targets = port.targets[..n]
+            .par_iter()
+            .map(|t| super::targets::Target {
+                world_from_tip: t.world_from_tip,
+                world_from_t0: t
+                    .world_from_t0
+                    .iter()
+                    .filter(|w| arm.shaft_clear(&(shifted * *w), length, radius))
+                    .copied()
+                    .collect(),
+            })
+            .collect();
+        Some(PortTargets {
+            targets,
+            ..port.clone_header()
+        })
+    }
+}
+
 impl<S: IkSolver> Evaluator for IkEvaluator<S> {
     fn evaluate_port(
         &self,
@@ -546,6 +582,8 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
         let shift = table_height - targets.h0;
         let shifted = base_from_world * Translation3::new(0.0, 0.0, shift);
         let n = port.targets.len().min(self.opts.samples);
+        let clear = self.shaft_clear_candidates(arm, port, n, &shifted);
+        let port = clear.as_ref().unwrap_or(port);
         // Pass 1: map seeds and random starts. Keeps which candidate was solved, for the bank.
         let first: Vec<(Hit, bool, u64, Known)> = port.targets[..n]
             .par_iter()

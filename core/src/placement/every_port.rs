@@ -26,6 +26,7 @@ use super::evaluate::{EvalOptions, Evaluator, IkEvaluator};
 use super::exact::{coarse_scan, search, wrap, Candidate, Feasible, HumanoidObjective};
 use super::exact_planner::{candidate_base, combo_clear};
 use super::method::{Method, Placement, PlanOptions, Problem, Status};
+use super::mount::MountOptions;
 use super::setup::{index_tuples, infeasible, objective_on, placed_candidate, setups, Setup};
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
@@ -51,6 +52,10 @@ pub struct EveryPortOptions {
     pub worst_weight: f64,
     /// Rounds of IK-scored compass moves after the joint choice (each at half the step before).
     pub polish_rounds: usize,
+    /// The tool-mount set S_ori of this method. Wider than the reference's (which the other
+    /// methods keep in `mounts`): a holder may turn the shaft up to a right angle from E's x axis,
+    /// never back along the forearm; a shaft through the robot's own body is refused at evaluation.
+    pub mounts: MountOptions,
 }
 
 impl Default for EveryPortOptions {
@@ -62,6 +67,11 @@ impl Default for EveryPortOptions {
             table_heights: 3,
             worst_weight: 10.0,
             polish_rounds: 2,
+            mounts: MountOptions {
+                range_deg: 90.0,
+                step_deg: 45.0,
+                rolls_deg: vec![0.0],
+            },
         }
     }
 }

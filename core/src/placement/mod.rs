@@ -27,6 +27,7 @@
 //! bad input ([`PlacementError`]).
 
 pub mod base_grid;
+pub mod bound;
 pub mod decode;
 pub mod evaluate;
 pub mod every_port;
@@ -46,8 +47,9 @@ mod voting;
 use crate::capmap::{Bin, CapabilityMap, CapmapError};
 use crate::kinematics::{ArmChain, Frame, SelfCollision};
 use crate::robot::{Robot, RobotError, Side};
+use crate::task::stance::StanceBody;
 use crate::task::TaskError;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Vector3};
 use std::sync::Arc;
 
 /// Bad input to placement. Outcomes such as "unreachable" are not errors.
@@ -129,6 +131,9 @@ pub struct ArmModel {
     pub side: Side,
     pub chain: Arc<ArmChain>,
     pub collision: SelfCollision,
+    /// The robot's body, arms excluded, at the locked posture in B: what a held tool's shaft must
+    /// not pass through (shared by both arms).
+    pub body: Arc<StanceBody>,
     pub map: Arc<CapabilityMap>,
     /// The map is the other arm's: queries are mirrored through S (reference eq. right_from_left_symmetry).
     pub mirrored: bool,
@@ -167,7 +172,8 @@ impl ArmModel {
         side: Side,
         map: Arc<CapabilityMap>,
     ) -> Result<ArmModel, PlacementError> {
-        Self::with_runs(robot, side, map, RunCache::default())
+        let body = Arc::new(StanceBody::new(robot));
+        Self::with_runs(robot, side, map, RunCache::default(), body)
     }
 
     fn with_runs(
@@ -175,6 +181,7 @@ impl ArmModel {
         side: Side,
         map: Arc<CapabilityMap>,
         runs: RunCache,
+        body: Arc<StanceBody>,
     ) -> Result<ArmModel, PlacementError> {
         let meta = map.meta();
         map.check_robot(robot)
@@ -219,6 +226,7 @@ impl ArmModel {
             side,
             chain,
             collision: SelfCollision::new(robot, side),
+            body,
             map,
             mirrored,
             q_signs,
@@ -318,6 +326,14 @@ impl ArmModel {
             .collect()
     }
 
+    /// Whether a tool shaft from the tool base `base_from_t0` along its x axis, `length` long and
+    /// `radius` thick, clears the robot's own body (arms excluded).
+    pub fn shaft_clear(&self, base_from_t0: &Isometry3<f64>, length: f64, radius: f64) -> bool {
+        let a = base_from_t0.translation.vector;
+        let b = base_from_t0 * nalgebra::Point3::new(length, 0.0, 0.0);
+        self.body.segment_contact(&a, &b.coords, radius).is_none()
+    }
+
     /// Upper bound of the distance from the shoulder to E (m): farther targets are unreachable.
     pub fn reach_bound(&self) -> f64 {
         self.chain.reach_bound()
@@ -335,8 +351,10 @@ impl RobotModel {
     /// Both arms of `robot` from `map` (of either arm; the other arm is mirrored).
     pub fn new(robot: Arc<Robot>, map: Arc<CapabilityMap>) -> Result<RobotModel, PlacementError> {
         let runs = RunCache::default();
-        let left = ArmModel::with_runs(&robot, Side::Left, map.clone(), runs.clone())?;
-        let right = ArmModel::with_runs(&robot, Side::Right, map, runs)?;
+        let body = Arc::new(StanceBody::new(&robot));
+        let left =
+            ArmModel::with_runs(&robot, Side::Left, map.clone(), runs.clone(), body.clone())?;
+        let right = ArmModel::with_runs(&robot, Side::Right, map, runs, body)?;
         Ok(RobotModel {
             robot,
             arms: [left, right],

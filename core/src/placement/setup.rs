@@ -89,9 +89,8 @@ pub(crate) fn setups<'a>(
         let t = cfg.tool_mount.translation;
         let mounts = match opts.method {
             Method::Heuristic | Method::Base => MountSet::default_only(t),
-            Method::BaseMount | Method::Exact | Method::EveryPort => {
-                MountSet::new(&opts.mounts, t)?
-            }
+            Method::BaseMount | Method::Exact => MountSet::new(&opts.mounts, t)?,
+            Method::EveryPort => MountSet::new(&opts.every_port.mounts, t)?,
         };
         out.push(Setup {
             model,

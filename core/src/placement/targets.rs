@@ -53,6 +53,19 @@ impl PortTargets {
             / self.targets.len() as f64
     }
 
+    /// The port without its targets.
+    pub fn clone_header(&self) -> PortTargets {
+        PortTargets {
+            port: self.port,
+            humanoid: self.humanoid,
+            arm: self.arm,
+            tool: self.tool.clone(),
+            rcm: self.rcm,
+            cone: self.cone,
+            targets: Vec::new(),
+        }
+    }
+
     /// Every tool-base pose of every target.
     pub fn tool_bases(&self) -> impl Iterator<Item = &Isometry3<f64>> {
         self.targets.iter().flat_map(|t| t.world_from_t0.iter())

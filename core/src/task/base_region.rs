@@ -124,7 +124,7 @@ fn point_segment_distance(p: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) 
 }
 
 /// A base pose b = (x, y, z, ψ).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BasePose {
     pub x: f64,
     pub y: f64,

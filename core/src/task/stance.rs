@@ -196,6 +196,35 @@ impl StanceBody {
         }
     }
 
+    /// The first body part a capsule (segment `a`–`b` in B, `radius`) touches, or None when it
+    /// clears them all: a tool shaft held by an arm must not pass through the robot's own body.
+    pub fn segment_contact(&self, a: &Vector3<f64>, b: &Vector3<f64>, radius: f64) -> Option<&str> {
+        let mid = (a + b) / 2.0;
+        let half = (b - a).norm() / 2.0;
+        if (mid - self.centre).norm() - half - radius >= self.radius {
+            return None;
+        }
+        let capsule = parry3d_f64::shape::Capsule::new(
+            Vector::new(a.x, a.y, a.z),
+            Vector::new(b.x, b.y, b.z),
+            radius,
+        );
+        let at = Pose::identity();
+        self.parts
+            .iter()
+            .find(|p| {
+                (p.centre - mid).norm() < p.radius + half + radius
+                    && parry3d_f64::query::distance(
+                        &at,
+                        &capsule,
+                        &to_pose(&p.from_shape),
+                        p.shape.as_ref(),
+                    )
+                    .map_or(true, |d| d.distance <= 0.0)
+            })
+            .map(|p| p.name.as_str())
+    }
+
     /// Names of the body's parts (links, and `feet`).
     pub fn part_names(&self) -> Vec<&str> {
         self.parts.iter().map(|p| p.name.as_str()).collect()

@@ -38,6 +38,9 @@ pub struct FreeRoll {
     pub family: RollFamily,
     pub intervals: Vec<Vec<RollInterval>>,
     pub seeds: Vec<RollSeed>,
+    /// The tool's shaft (length, radius) that must clear the robot's own body at a solution
+    /// ([`ArmModel::shaft_clear`]); None: not checked.
+    pub shaft: Option<(f64, f64)>,
 }
 
 impl FreeRoll {
@@ -82,6 +85,7 @@ impl FreeRoll {
             family,
             intervals,
             seeds,
+            shaft: None,
         }
     }
 }
@@ -183,6 +187,12 @@ pub fn solve_free_roll(
         let Some(candidate) = free.family.candidate_at(sol.phi, s.branch) else {
             continue;
         };
+        if let Some((length, radius)) = free.shaft {
+            let base_from_t0 = base_from_world * candidate.world_from_t0;
+            if !arm.shaft_clear(&base_from_t0, length, radius) {
+                continue;
+            }
+        }
         fk_all(chain, &mut scratch.fk, &sol.q);
         if arm.collision.check(&scratch.fk, &mut scratch.cs) {
             continue;
@@ -287,8 +297,10 @@ impl<S: IkSolver> IkEvaluator<S> {
         }
         let tool = self.tools.get(&port.tool)?;
         let family = RollFamily::new(tool, &port.targets[index].world_from_tip, &port.rcm)?;
-        may_reach(arm, &family, shifted, t0_from_ee)
-            .then(|| FreeRoll::new(family, RcmOptions::default().roll_samples))
+        may_reach(arm, &family, shifted, t0_from_ee).then(|| FreeRoll {
+            shaft: Some((tool.shaft_length, self.opts.shaft_radius)),
+            ..FreeRoll::new(family, RcmOptions::default().roll_samples)
+        })
     }
 
     /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches), with the
