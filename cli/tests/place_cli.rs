@@ -397,11 +397,21 @@ fn quick_reproduce_writes_the_report_and_shows_the_findings() {
     let md = std::fs::read_to_string(dir.path().join("table.md")).unwrap();
     assert!(md.contains("Optimize Base+Mount") && md.contains("Workspace volume"));
     assert!(md.contains("Every port (ours)") && md.contains("The worst port of each setup"));
+    assert!(md.contains("position-only bound"), "{md}");
     let v: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("table.json")).unwrap())
             .unwrap();
     let cells = v["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 3 * 5);
+    let bounds = v["bounds"].as_array().unwrap();
+    assert_eq!(bounds.len(), 3, "one bound per robot");
+    for b in bounds {
+        let w = b["worst"].as_f64().unwrap();
+        assert!(
+            (0.0..=1.0).contains(&w) && b["port"].as_u64().is_some(),
+            "{b}"
+        );
+    }
     // Mean IK-verified reach per robot over the three reference methods: H1 far below the others.
     let mean = |robot: &str| {
         let r: Vec<f64> = cells

@@ -7,14 +7,18 @@ use super::place::{
 };
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
+use trocar::placement::bound::{position_bound, BoundOptions};
 use trocar::placement::method::{floor_figure, plan, Method, Problem};
 use trocar::placement::plot::write_png;
 use trocar::placement::report::{
-    procedure_label, robot_label, CellResult, ProcedureColumns, Report, RunInfo,
+    procedure_label, robot_label, CellBound, CellResult, ProcedureColumns, Report, RunInfo,
 };
 use trocar::placement::RobotModel;
+use trocar::robot::Robot;
 use trocar::task::procedure::Procedure;
 
 #[derive(Args)]
@@ -43,6 +47,59 @@ pub struct ReproduceArgs {
     /// Placement options (YAML or JSON) applied to every method.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Targets per port of the position-only bound of each (robot, procedure) (0: no bound).
+    #[arg(long)]
+    pub bound_samples: Option<usize>,
+}
+
+/// The position-only bound of every (robot, procedure), the best over the assignments the
+/// procedure leaves open (just its own in the shipped procedures): a coarser
+/// grid for quick runs.
+fn bounds(
+    robots: &[String],
+    models: &BTreeMap<String, Arc<RobotModel>>,
+    procs: &[Procedure],
+    samples: usize,
+    quick: bool,
+    seed: u64,
+) -> Result<Vec<CellBound>> {
+    let mut opts = BoundOptions::default();
+    if quick {
+        (opts.step, opts.yaw_step_deg, opts.height_step) = (0.06, 15.0, 0.1);
+    }
+    let mut out = Vec::new();
+    if samples == 0 {
+        return Ok(out);
+    }
+    let pb = bar((robots.len() * procs.len()) as u64, "position-only bounds");
+    for r in robots {
+        let robot = models[r].robot.as_ref();
+        for p in procs {
+            let t = Instant::now();
+            let (_, targets) = sample_targets(p, samples, 1, seed ^ 0xb0)?;
+            let team: Vec<&Robot> = (0..p.humanoid_count()).map(|_| robot).collect();
+            let b = position_bound(p, &team, &targets, &opts)?;
+            let best = b.first();
+            let worst_port = best.and_then(|b| {
+                b.humanoids
+                    .iter()
+                    .flat_map(|h| h.ports.iter())
+                    .min_by(|x, y| x.reach.total_cmp(&y.reach))
+            });
+            out.push(CellBound {
+                robot: r.clone(),
+                procedure: p.name.clone(),
+                worst: best.map_or(0.0, |b| b.worst),
+                port: worst_port.map(|w| w.port),
+                proven: best.is_some_and(|b| b.humanoids.iter().all(|h| h.proven)),
+                targets: samples,
+                seconds: t.elapsed().as_secs_f64(),
+            });
+            pb.inc(1);
+        }
+    }
+    pb.finish_and_clear();
+    Ok(out)
 }
 
 fn list(s: &str) -> Vec<String> {
@@ -197,6 +254,14 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
             .collect(),
         methods: methods.clone(),
         cells,
+        bounds: bounds(
+            &robots,
+            &models,
+            &procs,
+            a.bound_samples.unwrap_or(if a.quick { 30 } else { 200 }),
+            a.quick,
+            a.seed,
+        )?,
     };
     // Figures: Base+Mount and exact placements per robot and procedure.
     let fig_dir = out.join("figures");

@@ -27,7 +27,9 @@ use super::exact::{coarse_scan, search, wrap, Candidate, Feasible, HumanoidObjec
 use super::exact_planner::{candidate_base, combo_clear};
 use super::method::{Method, Placement, PlanOptions, Problem, Status};
 use super::mount::MountOptions;
-use super::setup::{index_tuples, infeasible, objective_on, placed_candidate, setups, Setup};
+use super::setup::{
+    index_tuples, infeasible, objective_on, placed_candidate, setups, trace, Setup,
+};
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
 use crate::robot::Side;
@@ -56,6 +58,12 @@ pub struct EveryPortOptions {
     /// methods keep in `mounts`): a holder may turn the shaft up to a right angle from E's x axis,
     /// never back along the forearm; a shaft through the robot's own body is refused at evaluation.
     pub mounts: MountOptions,
+    /// Optimization targets per port in the map objective of the shortlist search (a prefix of the
+    /// optimization sample; IK re-ranks after).
+    pub map_targets: usize,
+    /// Smallest pattern-search steps of the map search (m, deg): the IK-scored polish refines after.
+    pub min_step: f64,
+    pub min_yaw_step_deg: f64,
 }
 
 impl Default for EveryPortOptions {
@@ -72,6 +80,9 @@ impl Default for EveryPortOptions {
                 step_deg: 45.0,
                 rolls_deg: vec![0.0],
             },
+            map_targets: 300,
+            min_step: 0.01,
+            min_yaw_step_deg: 1.0,
         }
     }
 }
@@ -195,10 +206,14 @@ impl Search<'_> {
         let feas = self.feasible(hi, h, &[]);
         let step = self.opts.grid.step;
         let yaw_step = self.opts.grid.yaw_step_deg.to_radians();
+        let ep = &self.opts.every_port;
         let search_opts = super::exact::ExactOptions {
-            keep: self.opts.every_port.candidates,
+            keep: ep.candidates,
+            min_step: ep.min_step.max(eo.min_step),
+            min_yaw_step_deg: ep.min_yaw_step_deg.max(eo.min_yaw_step_deg),
             ..eo.clone()
         };
+        let ts = Instant::now();
         let (found, _) = search(
             &hm.objective,
             &feas,
@@ -208,6 +223,7 @@ impl Search<'_> {
             yaw_step,
             &search_opts,
         );
+        trace(&format!("  map search humanoid {hi}"), &ts);
         let mut scored: Vec<Scored> = found.into_iter().map(|c| self.score(hi, c, h)).collect();
         scored.sort_by(|a, b| {
             let (ka, kb) = (
@@ -353,12 +369,21 @@ fn plan_assigned_scored(
     };
     let coarse_ports: Vec<[Option<PortTargets>; 2]> =
         setups.iter().map(|s| truncated(s, coarse_n)).collect();
+    let map_ports: Vec<[Option<PortTargets>; 2]> = setups
+        .iter()
+        .map(|s| truncated(s, eo.map_targets.max(1)))
+        .collect();
     let humanoids: Vec<Humanoid> = setups
         .iter()
-        .zip(&coarse_ports)
-        .map(|(s, cp)| Humanoid {
+        .zip(coarse_ports.iter().zip(&map_ports))
+        .map(|(s, (cp, mp))| Humanoid {
             setup: s,
-            objective: objective_on(s, s.ports, problem.targets.h0, eo.worst_weight),
+            objective: objective_on(
+                s,
+                [mp[0].as_ref(), mp[1].as_ref()],
+                problem.targets.h0,
+                eo.worst_weight,
+            ),
             coarse: objective_on(
                 s,
                 [cp[0].as_ref(), cp[1].as_ref()],
@@ -386,11 +411,16 @@ fn plan_assigned_scored(
         spacing: p.room.robot_spacing,
     };
     let mut best: Option<(f64, Vec<Scored>)> = None;
-    for (i, starts) in ranked_heights(&search, eo.table_heights) {
+    let ts = Instant::now();
+    let heights = ranked_heights(&search, eo.table_heights);
+    trace("every-port height scan", &ts);
+    for (i, starts) in heights {
         let h = setups[0].grid.table_heights[i];
+        let ts = Instant::now();
         let per: Vec<Vec<Scored>> = (0..setups.len())
             .map(|hi| search.shortlist(hi, h, &starts[hi]))
             .collect();
+        trace(&format!("every-port shortlists at {h:.2} m"), &ts);
         if per.iter().any(|c| c.is_empty()) {
             continue;
         }
@@ -410,7 +440,9 @@ fn plan_assigned_scored(
             (0.0, 0.0),
         ));
     };
+    let ts = Instant::now();
     search.polish(&mut combo, table_height);
+    trace("every-port polish", &ts);
     let score = combo_key(&combo);
     let h0 = problem.targets.h0;
     let humanoids = setups

@@ -265,6 +265,23 @@ pub struct Report {
     pub procedures: Vec<ProcedureColumns>,
     pub methods: Vec<Method>,
     pub cells: Vec<CellResult>,
+    /// The position-only bound of the worst port per (robot, procedure), on the procedure's own
+    /// assignment ([`super::bound`]); empty when not computed.
+    pub bounds: Vec<CellBound>,
+}
+
+/// The position-only bound of one (robot, procedure).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CellBound {
+    pub robot: String,
+    pub procedure: String,
+    /// The bound of the worst port, and its port.
+    pub worst: f64,
+    pub port: Option<usize>,
+    /// Exact over the bound's grid (false: the budget ran out; `worst` is then still an upper bound).
+    pub proven: bool,
+    pub targets: usize,
+    pub seconds: f64,
 }
 
 fn pct(v: Option<f64>) -> String {
@@ -561,7 +578,10 @@ impl Report {
     /// is usable only when every port is reached.
     pub fn worst_port_markdown(&self) -> String {
         let mut out = String::new();
-        let labels: Vec<&str> = self.methods.iter().map(|m| m.label()).collect();
+        let mut labels: Vec<&str> = self.methods.iter().map(|m| m.label()).collect();
+        if !self.bounds.is_empty() {
+            labels.push("position-only bound");
+        }
         let _ = writeln!(
             out,
             "| Robot | Procedure | {} |\n|---|---|{}",
@@ -582,6 +602,7 @@ impl Report {
                         });
                         worst.unwrap_or_else(|| "--".into())
                     })
+                    .chain(self.bound_column(r, &p.procedure))
                     .collect();
                 let _ = writeln!(
                     out,
@@ -593,6 +614,25 @@ impl Report {
             }
         }
         out
+    }
+
+    /// The bound's cell of the worst-port table (None when no bounds were computed).
+    fn bound_column(&self, robot: &str, procedure: &str) -> Option<String> {
+        if self.bounds.is_empty() {
+            return None;
+        }
+        let b = self
+            .bounds
+            .iter()
+            .find(|b| b.robot == robot && b.procedure == procedure);
+        Some(b.map_or("--".into(), |b| {
+            format!(
+                "≤ {:.1}%{}{}",
+                100.0 * b.worst,
+                b.port.map(|p| format!(" (port {p})")).unwrap_or_default(),
+                if b.proven { "" } else { ", budget spent" }
+            )
+        }))
     }
 
     /// The whole Markdown document.
@@ -629,7 +669,7 @@ impl Report {
         out.push_str(&self.comparison_markdown());
         let _ = writeln!(
             out,
-            "\n## The worst port of each setup\n\nA setup can be used for surgery only when every port is reached.\n"
+            "\n## The worst port of each setup\n\nA setup can be used for surgery only when every port is reached. The position-only bound (`trocar bound`) is what no placement can beat under the stance model: the best worst port over every admissible stance when only the tool base's position must be reached (orientation, self-collision and the other robot ignored; no maps), on its own sample of targets.\n"
         );
         out.push_str(&self.worst_port_markdown());
         let _ = writeln!(out, "\n## Findings\n");
