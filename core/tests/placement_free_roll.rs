@@ -380,3 +380,51 @@ fn evaluation_with_the_continuous_roll_contains_the_discrete_one() {
     // The last pass does reach targets the discrete candidates miss.
     assert!(more > 0, "no target gained over {total}");
 }
+
+/// A shaft that touches the robot's body from anywhere (1 m thick) leaves no candidate in any pass,
+/// the continuous roll's included; a real shaft leaves the reach.
+#[test]
+fn a_shaft_through_the_body_is_not_a_reach() {
+    use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+    use trocar::task::base_region::BasePose;
+    use trocar::task::procedure::Procedure;
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = placement_common::targets(&p, 40, 8);
+    let port = t.port(1).unwrap();
+    // A stance near the one every-port picks for ports 1 and 2 (the patient's left side).
+    let base = BasePose {
+        x: -0.1,
+        y: -0.44,
+        z: m.robot.config.standing_base_height,
+        yaw: 88f64.to_radians(),
+    };
+    let mount = trocar::placement::mount::Mount {
+        roll: 0.0,
+        pitch: 45f64.to_radians(),
+        yaw: 0.0,
+        translation: [0.0; 3],
+    };
+    let eval = |radius: f64| {
+        let ev = IkEvaluator::new(
+            EvalOptions {
+                samples: 40,
+                shaft_radius: radius,
+                ..EvalOptions::default()
+            },
+            2,
+        )
+        .with_tools(p.tools.clone());
+        ev.evaluate_port(
+            m.arm(port.arm),
+            &base.world_from_base(),
+            &mount,
+            port,
+            &t,
+            0.72,
+        )
+    };
+    let (real, thick) = (eval(0.005), eval(1.0));
+    assert!(real.reached >= 20, "{}/{}", real.reached, real.samples);
+    assert_eq!((thick.reached, thick.predicted), (0, 0.0));
+}

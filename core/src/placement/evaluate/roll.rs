@@ -251,8 +251,9 @@ pub fn may_reach(
     })
 }
 
-/// Whether some feasible roll puts E in a reachable map bin: every feasible interval is walked at a
-/// quarter of the map's roll-bin width (and its ends), each φ checked against the tool's limits.
+/// Whether some feasible roll puts E in a reachable map bin with the shaft clear of the body
+/// ([`FreeRoll::shaft`]): every feasible interval is walked at a quarter of the map's roll-bin width
+/// (and its ends), each φ checked against the tool's limits.
 pub fn predicted_free_roll(
     arm: &ArmModel,
     free: &FreeRoll,
@@ -271,7 +272,13 @@ pub fn predicted_free_roll(
             (0..=steps).any(|k| {
                 let phi = (lo + step * k as f64).min(hi);
                 base_from_ee_at(arm, &free.family, phi, branch, base_from_world, t0_from_ee)
-                    .is_some_and(|pose| arm.lookup(&Frame::from_iso(&pose)).count > 0)
+                    .is_some_and(|pose| {
+                        arm.lookup(&Frame::from_iso(&pose)).count > 0
+                            && free.shaft.is_none_or(|(length, radius)| {
+                                let base_from_t0 = pose * t0_from_ee.inverse();
+                                arm.shaft_clear(&base_from_t0, length, radius)
+                            })
+                    })
             })
         })
     })
