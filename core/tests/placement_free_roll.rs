@@ -381,19 +381,15 @@ fn evaluation_with_the_continuous_roll_contains_the_discrete_one() {
     assert!(more > 0, "no target gained over {total}");
 }
 
-/// A shaft that touches the robot's body from anywhere (1 m thick) leaves no candidate in any pass,
-/// the continuous roll's included; a real shaft leaves the reach.
-#[test]
-fn a_shaft_through_the_body_is_not_a_reach() {
-    use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
-    use trocar::task::base_region::BasePose;
-    use trocar::task::procedure::Procedure;
-    let m = model("g1");
-    let p = Procedure::load_named("cholecystectomy").unwrap();
-    let t = placement_common::targets(&p, 40, 8);
-    let port = t.port(1).unwrap();
-    // A stance near the one every-port picks for ports 1 and 2 (the patient's left side).
-    let base = BasePose {
+/// A G1 stance and mount that reach cholecystectomy port 1, near the one every-port picks for
+/// ports 1 and 2 (the patient's left side).
+fn port_one_stance(
+    m: &trocar::placement::RobotModel,
+) -> (
+    trocar::task::base_region::BasePose,
+    trocar::placement::mount::Mount,
+) {
+    let base = trocar::task::base_region::BasePose {
         x: -0.1,
         y: -0.44,
         z: m.robot.config.standing_base_height,
@@ -405,6 +401,20 @@ fn a_shaft_through_the_body_is_not_a_reach() {
         yaw: 0.0,
         translation: [0.0; 3],
     };
+    (base, mount)
+}
+
+/// A shaft that touches the robot's body from anywhere (1 m thick) leaves no candidate in any pass,
+/// the continuous roll's included; a real shaft leaves the reach.
+#[test]
+fn a_shaft_through_the_body_is_not_a_reach() {
+    use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+    use trocar::task::procedure::Procedure;
+    let m = model("g1");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = placement_common::targets(&p, 40, 8);
+    let port = t.port(1).unwrap();
+    let (base, mount) = port_one_stance(&m);
     let eval = |radius: f64| {
         let ev = IkEvaluator::new(
             EvalOptions {
@@ -427,4 +437,61 @@ fn a_shaft_through_the_body_is_not_a_reach() {
     let (real, thick) = (eval(0.005), eval(1.0));
     assert!(real.reached >= 20, "{}/{}", real.reached, real.samples);
     assert_eq!((thick.reached, thick.predicted), (0, 0.0));
+}
+
+/// The clearance figure: the reach itself ignores the table and patient (the reference's
+/// convention); the clear reach drops when a solid fills the space over the port, and stays within
+/// the reach otherwise.
+#[test]
+fn arm_and_shaft_over_the_patient_are_counted_apart() {
+    use trocar::placement::evaluate::{EvalOptions, Evaluator, IkEvaluator};
+    use trocar::task::procedure::{procedures_dir, Procedure};
+    use trocar::task::stance::StanceScene;
+    let m = model("g1");
+    let path = procedures_dir().join("cholecystectomy.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let p = Procedure::from_yaml(&text, &path).unwrap();
+    // A solid on port 1's cone axis, 25 cm out from its RCM (in T), where the shafts leave and
+    // the hand holds them.
+    let blob = text.replace(
+        "patient:\n",
+        "patient:\n  - { name: blob, sphere: { centre: [0.07, -0.195, 0.39], radius: 0.2 } }\n",
+    );
+    let crowded = Procedure::from_yaml(&blob, &path).unwrap();
+    let t = placement_common::targets(&p, 40, 8);
+    let port = t.port(1).unwrap();
+    let (base, mount) = port_one_stance(&m);
+    let eval = |scene: StanceScene| {
+        let ev = IkEvaluator::new(
+            EvalOptions {
+                samples: 40,
+                ..EvalOptions::default()
+            },
+            2,
+        )
+        .with_tools(p.tools.clone())
+        .with_scene(scene);
+        ev.evaluate_port(
+            m.arm(port.arm),
+            &base.world_from_base(),
+            &mount,
+            port,
+            &t,
+            0.72,
+        )
+    };
+    let (open, blocked) = (eval(StanceScene::new(&p)), eval(StanceScene::new(&crowded)));
+    assert_eq!(open.reached, blocked.reached, "the reach ignores the scene");
+    assert!(open.reached >= 20, "{}/{}", open.reached, open.samples);
+    let (c_open, c_blocked) = (open.reached_clear.unwrap(), blocked.reached_clear.unwrap());
+    assert!(
+        c_open <= open.reached && c_open * 10 >= open.reached * 8,
+        "{c_open} of {}",
+        open.reached
+    );
+    assert_eq!(
+        c_blocked, 0,
+        "{c_blocked} of {} clear through the blob",
+        blocked.reached
+    );
 }

@@ -21,6 +21,7 @@ use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets, OPTI
 use trocar::placement::RobotModel;
 use trocar::robot::Side;
 use trocar::task::procedure::Procedure;
+use trocar::task::stance::StanceScene;
 
 /// Most tool-tip targets per port (`--samples`, `--verify`; also `reproduce --samples`).
 pub const MAX_TARGETS: u64 = 100_000;
@@ -217,7 +218,9 @@ pub fn evaluate(
     seed: u64,
     tick: &dyn Fn(),
 ) -> Vec<PortReach> {
-    let ev = IkEvaluator::new(opts.clone(), seed).with_tools(procedure.tools.clone());
+    let ev = IkEvaluator::new(opts.clone(), seed)
+        .with_tools(procedure.tools.clone())
+        .with_scene(StanceScene::new(procedure));
     let done: Result<_, std::convert::Infallible> =
         evaluate_placement(&ev, placement, models, eval, |_| {
             tick();
@@ -295,6 +298,7 @@ pub fn placement_json(
                         "predicted": r.map(|r| r.predicted),
                         "reach": r.map(|r| r.rate),
                         "reached": r.map(|r| r.reached),
+                        "reach_clear_of_patient_and_table": r.and_then(|r| r.rate_clear),
                         "ik_attempts": r.map(|r| r.ik_attempts),
                         "seconds": r.map(|r| r.seconds),
                         "samples": r.map(|r| r.samples),
@@ -443,11 +447,14 @@ pub fn run(a: PlaceArgs) -> Result<()> {
         for (id, side) in &h.ports {
             if let Some(r) = reach.iter().find(|r| r.port == *id) {
                 println!(
-                    "  port {id} ({side} arm): predicted {:.1}%, IK-verified {:.1}% ({}/{}){}",
+                    "  port {id} ({side} arm): predicted {:.1}%, IK-verified {:.1}% ({}/{}){}{}",
                     100.0 * r.predicted,
                     100.0 * r.rate,
                     r.reached,
                     r.samples,
+                    r.rate_clear
+                        .map(|c| format!(", clear of patient and table {:.1}%", 100.0 * c))
+                        .unwrap_or_default(),
                     fresh
                         .get(id)
                         .map(|f| format!("; fresh IK on {} targets {:.1}%", a.verify, 100.0 * f))

@@ -47,11 +47,13 @@ use super::{ArmModel, RobotModel};
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
+use crate::task::stance::StanceScene;
 use crate::task::tool::Tool;
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::{Isometry3, Translation3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::Instant;
 
 pub mod roll;
@@ -87,6 +89,9 @@ pub struct EvalOptions {
     /// Radius of the tool shafts (m): a tool-base candidate whose shaft passes through the robot's
     /// own body (arms excluded) is not reachable. Needs the tools ([`IkEvaluator::with_tools`]).
     pub shaft_radius: f64,
+    /// Capsule radius of the arm's links against the table and the patient (m): the clearance
+    /// figure ([`PortReach::reached_clear`]), with [`IkEvaluator::with_scene`].
+    pub arm_radius: f64,
 }
 
 impl Default for EvalOptions {
@@ -104,6 +109,7 @@ impl Default for EvalOptions {
             continuous_roll: true,
             roll_attempts: 8,
             shaft_radius: 0.005,
+            arm_radius: 0.045,
         }
     }
 }
@@ -216,6 +222,12 @@ pub struct PortReach {
     /// IK starts spent.
     pub ik_attempts: u64,
     pub seconds: f64,
+    /// Targets reached by a solution whose arm (capsules of `arm_radius` through the joint origins)
+    /// and tool shaft (tool base to RCM) clear the table and the patient: None without a scene.
+    /// The reference does not count these contacts (`reached`); this counts the solution found,
+    /// so it is a lower bound of the targets some clear solution reaches.
+    pub reached_clear: Option<usize>,
+    pub rate_clear: Option<f64>,
     /// Indices (into the port's targets) of the targets not reached, in order.
     #[serde(skip)]
     pub unreached: Vec<u32>,
@@ -286,6 +298,8 @@ pub struct IkEvaluator<S: IkSolver> {
     /// Tools by the ports' tool keys ([`PortTargets::tool`], the procedure's `tools`): the free roll
     /// of a port whose tool is missing here is not solved continuously.
     pub tools: BTreeMap<String, Tool>,
+    /// The table and patient solids for the clearance figure (None: not computed).
+    pub scene: Option<Arc<StanceScene>>,
 }
 
 impl IkEvaluator<LmIk> {
@@ -296,6 +310,7 @@ impl IkEvaluator<LmIk> {
             opts,
             seed,
             tools: BTreeMap::new(),
+            scene: None,
         }
     }
 }
@@ -305,6 +320,38 @@ impl<S: IkSolver> IkEvaluator<S> {
     pub fn with_tools(mut self, tools: BTreeMap<String, Tool>) -> Self {
         self.tools = tools;
         self
+    }
+
+    /// The procedure's table and patient, for [`PortReach::reached_clear`].
+    pub fn with_scene(mut self, scene: StanceScene) -> Self {
+        self.scene = Some(Arc::new(scene));
+        self
+    }
+
+    /// Whether the arm at `q` and the shaft from its tool base to `rcm` (both in W) clear the scene
+    /// with the table at `table_height`.
+    #[allow(clippy::too_many_arguments)]
+    fn clear_of_scene(
+        &self,
+        scene: &StanceScene,
+        arm: &ArmModel,
+        world_from_base: &Isometry3<f64>,
+        ee_from_t0: &Isometry3<f64>,
+        rcm: &Vector3<f64>,
+        table_height: f64,
+        q: &[f64],
+    ) -> bool {
+        let caps = super::exact::arm_capsules(arm, world_from_base, q, self.opts.arm_radius);
+        let mut fk = ArmScratch::new(&arm.chain);
+        let world_from_t0 = world_from_base * fk_all(&arm.chain, &mut fk, q).to_iso() * ee_from_t0;
+        let t0 = world_from_t0.translation.vector;
+        caps.iter().all(|c| {
+            scene
+                .capsule_contact(&c.a, &c.b, c.radius, table_height)
+                .is_none()
+        }) && scene
+            .capsule_contact(&t0, rcm, self.opts.shaft_radius, table_height)
+            .is_none()
     }
 }
 
@@ -631,6 +678,10 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
         }
         // Passes 2..: failed targets, seeded from the bank of every earlier success.
         let mut solved: Vec<bool> = first.iter().map(|r| r.0.is_some()).collect();
+        let mut solutions: Vec<Option<Vec<f64>>> = first
+            .iter()
+            .map(|r| r.0.as_ref().map(|h| h.2.clone()))
+            .collect();
         let mut spent: u64 = first.iter().map(|r| r.2).sum();
         for pass in 0..self.opts.neighbour_passes {
             if self.opts.neighbour_attempts == 0 || bank.by_voxel.is_empty() {
@@ -665,6 +716,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                 if let Some((b, v, q)) = hit {
                     solved[i] = true;
                     bank.add(b, v, &q);
+                    solutions[i] = Some(q);
                     new += 1;
                 }
             }
@@ -679,10 +731,32 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             &shifted,
             &t0_from_ee,
             &bank,
-            &mut solved,
+            &mut solutions,
             &mut known,
         );
+        for (done, q) in solved.iter_mut().zip(&solutions) {
+            *done |= q.is_some();
+        }
         let reached = solved.iter().filter(|&&x| x).count();
+        let reached_clear = self.scene.as_ref().map(|scene| {
+            let rcm = port.rcm + Vector3::z() * shift;
+            let ee_from_t0 = t0_from_ee.inverse();
+            solutions
+                .par_iter()
+                .flatten()
+                .filter(|q| {
+                    self.clear_of_scene(
+                        scene,
+                        arm,
+                        world_from_base,
+                        &ee_from_t0,
+                        &rcm,
+                        table_height,
+                        q,
+                    )
+                })
+                .count()
+        });
         let predicted = first.iter().filter(|r| r.1).count();
         PortReach {
             port: port.port,
@@ -700,6 +774,8 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             } else {
                 0.0
             },
+            reached_clear,
+            rate_clear: reached_clear.map(|c| if n > 0 { c as f64 / n as f64 } else { 0.0 }),
             ik_attempts: spent,
             seconds: t.elapsed().as_secs_f64(),
             unreached: (0..n as u32).filter(|&i| !solved[i as usize]).collect(),

@@ -7,8 +7,9 @@
 //! | `orientation` | a position is reachable, but no candidate's full pose is (self-collision ignored) |
 //! | `self_collision` | some candidate's full pose is reachable, but only in self-collision |
 //!
-//! The evaluation does not model contacts of the arm or tool with the patient or the table (as in
-//! the reference), so no target is classified as such. IK here uses random starts and the same
+//! The reach classified here is the reference's convention, which does not count contacts of the
+//! arm or tool with the patient or the table, so no target is classified as such; the evaluation
+//! gives those separately ([`PortReach::reached_clear`]). IK here uses random starts and the same
 //! tolerances as the evaluation; a cause is "the first test a budget of starts could not pass".
 
 use super::evaluate::{EvalOptions, PortReach};
@@ -37,7 +38,8 @@ pub struct Shortfall {
     pub orientation: usize,
     pub self_collision: usize,
     pub wrist_limits: usize,
-    /// Arm or tool against the patient or table: not modelled by the evaluation (always 0).
+    /// Arm or tool against the patient or table: not part of this reach's convention (always 0; see
+    /// [`PortReach::reached_clear`]).
     pub patient_or_table: usize,
     /// One line in words.
     pub summary: String,

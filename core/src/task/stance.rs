@@ -347,6 +347,46 @@ impl StanceScene {
         worst
     }
 
+    /// The first solid a capsule (segment `a`–`b` in W, `radius`) touches with the table top at
+    /// `table_height`, or None when it clears them all (a height outside the table's range touches
+    /// the top): an arm or a tool shaft over the patient.
+    pub fn capsule_contact(
+        &self,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        radius: f64,
+        table_height: f64,
+    ) -> Option<&str> {
+        let Ok(world_from_table) = self.table.world_from_table(table_height) else {
+            return Some("table top");
+        };
+        let table_from_world = world_from_table.inverse();
+        let (a, b) = (
+            table_from_world.transform_point(&Point3::from(*a)).coords,
+            table_from_world.transform_point(&Point3::from(*b)).coords,
+        );
+        let capsule = parry3d_f64::shape::Capsule::new(
+            Vector::new(a.x, a.y, a.z),
+            Vector::new(b.x, b.y, b.z),
+            radius,
+        );
+        let (lo, hi) = (a.inf(&b).add_scalar(-radius), a.sup(&b).add_scalar(radius));
+        self.solids
+            .iter()
+            .find(|solid| {
+                let apart = (solid.lo - hi).sup(&(lo - solid.hi));
+                apart.max() <= 0.0
+                    && parry3d_f64::query::distance(
+                        &Pose::identity(),
+                        &capsule,
+                        &to_pose(&solid.from_shape),
+                        solid.shape.as_ref(),
+                    )
+                    .map_or(true, |d| d.distance <= 0.0)
+            })
+            .map(|solid| solid.name.as_str())
+    }
+
     /// Whether `body` at `world_from_base` clears every solid by `margin` at `table_height`
     /// (stops at the first part that does not).
     pub fn clear(

@@ -310,8 +310,8 @@ impl<S: IkSolver> IkEvaluator<S> {
         })
     }
 
-    /// The continuous-roll pass over the targets not `solved` (marks the ones it reaches), with the
-    /// free rolls `known` from the prediction; starts spent.
+    /// The continuous-roll pass over the targets without a solution (records the ones it reaches),
+    /// with the free rolls `known` from the prediction; starts spent.
     #[allow(clippy::too_many_arguments)]
     pub(super) fn roll_pass(
         &self,
@@ -320,27 +320,28 @@ impl<S: IkSolver> IkEvaluator<S> {
         shifted: &Isometry3<f64>,
         t0_from_ee: &Isometry3<f64>,
         bank: &SeedBank,
-        solved: &mut [bool],
+        solutions: &mut [Option<Vec<f64>>],
         known: &mut [Known],
     ) -> u64 {
         if !self.opts.continuous_roll || self.opts.roll_attempts == 0 {
             return 0;
         }
-        let more: Vec<(bool, u64)> = solved
+        let more: Vec<(Option<Vec<f64>>, u64)> = solutions
             .par_iter()
             .zip(known.par_iter_mut())
             .enumerate()
             .map_init(
                 || SolverScratch::new(arm),
-                |scratch, (i, (&done, known))| {
-                    let free = (!done)
+                |scratch, (i, (sol, known))| {
+                    let free = sol
+                        .is_none()
                         .then(|| {
                             known.take().unwrap_or_else(|| {
                                 self.free_roll(arm, port, i, shifted, t0_from_ee)
                             })
                         })
                         .flatten();
-                    free.map_or((false, 0), |free| {
+                    free.map_or((None, 0), |free| {
                         let seed = target_seed(self.seed, port.port, i) ^ 0x5011;
                         self.roll_target(arm, shifted, t0_from_ee, free, bank, seed, scratch)
                     })
@@ -350,7 +351,9 @@ impl<S: IkSolver> IkEvaluator<S> {
         let mut spent = 0;
         for (i, (hit, s)) in more.into_iter().enumerate() {
             spent += s;
-            solved[i] |= hit;
+            if hit.is_some() {
+                solutions[i] = hit;
+            }
         }
         spent
     }
@@ -368,7 +371,7 @@ impl<S: IkSolver> IkEvaluator<S> {
         bank: &SeedBank,
         seed: u64,
         scratch: &mut SolverScratch,
-    ) -> (bool, u64) {
+    ) -> (Option<Vec<f64>>, u64) {
         let o = &self.opts;
         let mut keyed: Vec<(u8, RollSeed, Vec<Vec<f64>>)> = Vec::new();
         for s in &free.seeds {
@@ -410,6 +413,6 @@ impl<S: IkSolver> IkEvaluator<S> {
         let ik_opts = LmIk::from_eval(o).opts;
         let (hit, spent) =
             solve_free_roll(arm, &free, shifted, t0_from_ee, &starts, &ik_opts, scratch);
-        (hit.is_some(), spent)
+        (hit.map(|h| h.q), spent)
     }
 }
