@@ -1,6 +1,7 @@
 //! trocar core: kinematics, capability maps, surgical task model and placement for humanoids in
 //! laparoscopic surgery. ROS-independent; see `ARCHITECTURE.md` for frames and conventions.
 
+pub mod cancel;
 pub mod capmap;
 pub mod geometry;
 pub mod kinematics;

@@ -4,7 +4,7 @@
 mod placement_common;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-use placement_common::{model, targets};
+use placement_common::{model, small_opts, targets};
 use trocar::placement::heuristic::heuristic_formula;
 use trocar::placement::method::{exact_objective, plan, Method, PlanOptions, Problem};
 use trocar::task::procedure::Procedure;
@@ -34,27 +34,6 @@ fn heuristic_formula_matches_a_hand_computation() {
     assert!((p - want).norm() < 1e-12, "{p} vs {want}");
     // No targets: no heuristic.
     assert!(heuristic_formula(&[], &[], &c).is_none());
-}
-
-fn small_opts(method: Method) -> PlanOptions {
-    let mut o = PlanOptions {
-        method,
-        optimization_samples: 40,
-        vote_targets: 20,
-        vote_candidates: 2,
-        ..PlanOptions::default()
-    };
-    o.grid.step = 0.1;
-    o.grid.yaw_step_deg = 30.0;
-    o.grid.height_step = 0.1;
-    o.mounts.step_deg = 30.0;
-    o.exact.shortlist = 6;
-    o.exact.fine_starts = 2;
-    o.exact.refine_starts = 1;
-    o.exact.table_heights = 2;
-    o.exact.min_step = 0.02;
-    o.exact.min_yaw_step_deg = 2.0;
-    o
 }
 
 #[test]

@@ -44,6 +44,7 @@ use super::method::Placement;
 use super::mount::Mount;
 use super::targets::{PortTargets, TaskTargets};
 use super::{ArmModel, RobotModel};
+use crate::cancel::Cancel;
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
@@ -84,6 +85,10 @@ pub struct EvalOptions {
     pub continuous_roll: bool,
     /// Continuous-roll pass: starts per target still failed.
     pub roll_attempts: usize,
+    /// Set by the caller to stop early: every target not yet solved counts as unreached (the
+    /// caller discards the result); not part of the YAML.
+    #[serde(skip)]
+    pub cancel: Cancel,
 }
 
 impl Default for EvalOptions {
@@ -100,6 +105,7 @@ impl Default for EvalOptions {
             neighbour_passes: 2,
             continuous_roll: true,
             roll_attempts: 8,
+            cancel: Cancel::default(),
         }
     }
 }
@@ -553,6 +559,9 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             .map_init(
                 || SolverScratch::new(arm),
                 |scratch, (i, target)| {
+                    if self.opts.cancel.is_set() {
+                        return (None, false, 0, None);
+                    }
                     let (q, predicted, spent) = self.solve_target(
                         arm,
                         &base_from_world,
@@ -604,7 +613,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                 .map_init(
                     || SolverScratch::new(arm),
                     |scratch, (i, target)| {
-                        if solved[i] {
+                        if solved[i] || self.opts.cancel.is_set() {
                             return (None, 0);
                         }
                         let seed = target_seed(self.seed, port.port, i) ^ (pass as u64 + 1);

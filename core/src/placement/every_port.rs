@@ -21,12 +21,17 @@
 //! **Port assignment.** Where the procedure leaves a port's humanoid or arm open (`humanoid: any`,
 //! `arm: any`), every assignment of the open ports to free arms is planned with a cheaper search
 //! and the best is planned again in full; the chosen assignment is each humanoid's `ports`.
+//!
+//! **Cancel** ([`PlanOptions::cancel`]): the loops stop at the next table height, candidate, polish
+//! move or assignment, and the best plan so far is returned (infeasible when there is none).
 
 use super::evaluate::{EvalOptions, Evaluator, IkEvaluator};
 use super::exact::{coarse_scan, search, wrap, Candidate, Feasible, HumanoidObjective};
 use super::exact_planner::{candidate_base, combo_clear};
 use super::method::{Method, Placement, PlanOptions, Problem, Status};
-use super::setup::{index_tuples, infeasible, objective_on, placed_candidate, setups, Setup};
+use super::setup::{
+    index_tuples, infeasible, objective_on, placed_candidate, setups, trace, Setup,
+};
 use super::targets::{PortTargets, TaskTargets};
 use super::PlacementError;
 use crate::robot::Side;
@@ -178,6 +183,9 @@ impl Search<'_> {
     /// Shortlisted bases of humanoid `hi` at table height `h` from the coarse scan's `starts`,
     /// IK-scored, best first.
     fn shortlist(&self, hi: usize, h: f64, starts: &[(f64, f64, f64)]) -> Vec<Scored> {
+        if self.opts.cancel.is_set() {
+            return Vec::new();
+        }
         let hm = &self.humanoids[hi];
         let g = &hm.setup.grid;
         let eo = &self.opts.exact;
@@ -252,6 +260,9 @@ impl Search<'_> {
         );
         for _ in 0..self.opts.every_port.polish_rounds {
             for hi in 0..combo.len() {
+                if self.opts.cancel.is_set() {
+                    return;
+                }
                 let others: Vec<_> = (0..combo.len())
                     .filter(|&j| j != hi)
                     .map(|j| {
@@ -295,6 +306,9 @@ fn ranked_heights(search: &Search, n: usize) -> Vec<(usize, Vec<Starts>)> {
     let heights = search.humanoids[0].setup.grid.table_heights.len();
     let mut scored: Vec<(f64, usize, Vec<Starts>)> = (0..heights)
         .map(|i| {
+            if search.opts.cancel.is_set() {
+                return (0.0, i, Vec::new());
+            }
             let (score, starts) = search.height_scan(i);
             (score, i, starts)
         })
@@ -331,6 +345,7 @@ fn plan_assigned_scored(
 ) -> Result<Scoring, PlacementError> {
     let p = problem.procedure;
     let setups = setups(problem, opts)?;
+    trace("every-port setups", &t);
     let eo = &opts.every_port;
     let coarse_n = opts.exact.coarse_targets.max(1);
     let truncated = |s: &Setup, n: usize| {
@@ -362,6 +377,7 @@ fn plan_assigned_scored(
         EvalOptions {
             samples: eo.ik_targets,
             attempts: eo.ik_attempts,
+            cancel: opts.cancel.clone(),
             ..EvalOptions::default()
         },
         0x1c_5eed,
@@ -377,10 +393,15 @@ fn plan_assigned_scored(
     };
     let mut best: Option<(f64, Vec<Scored>)> = None;
     for (i, starts) in ranked_heights(&search, eo.table_heights) {
+        if opts.cancel.is_set() {
+            break;
+        }
         let h = setups[0].grid.table_heights[i];
+        trace("every-port height scan", &t);
         let per: Vec<Vec<Scored>> = (0..setups.len())
             .map(|hi| search.shortlist(hi, h, &starts[hi]))
             .collect();
+        trace("every-port shortlists", &t);
         if per.iter().any(|c| c.is_empty()) {
             continue;
         }
@@ -400,7 +421,11 @@ fn plan_assigned_scored(
             (0.0, 0.0),
         ));
     };
-    search.polish(&mut combo, table_height);
+    trace("every-port combination", &t);
+    if !opts.cancel.is_set() {
+        search.polish(&mut combo, table_height);
+    }
+    trace("every-port polish", &t);
     let score = combo_key(&combo);
     let h0 = problem.targets.h0;
     let humanoids = setups
@@ -437,8 +462,12 @@ pub(crate) fn plan_every_port(
         .windows(2)
         .all(|w| w[0].name() == w[1].name());
     let assignments = p.assignments(problem.robots.len(), same_robot)?;
-    if assignments.len() <= 1 {
-        return plan_assigned(problem, opts, t);
+    if let [only] = assignments.as_slice() {
+        // One way to fill the open slots (or none open): plan it, with the ports on their arms.
+        let procedure = p.with_assignment(only)?;
+        let targets = problem.targets.reassigned(only);
+        let sub = Problem::new(&procedure, problem.robots.clone(), &targets)?;
+        return plan_assigned(&sub, opts, t);
     }
     let cheap = PlanOptions {
         every_port: EveryPortOptions {
@@ -458,9 +487,21 @@ pub(crate) fn plan_every_port(
         Ok(placement.feasible().then_some((placement, k)))
     };
     let mut screened: Vec<((f64, f64), usize)> = Vec::new();
+    // A cancel keeps the best plan so far, screened or full.
+    let mut best: Option<Scoring> = None;
     for (k, a) in assignments.iter().enumerate() {
-        if let Some((_, key)) = plan_one(a, &cheap)? {
+        if opts.cancel.is_set() {
+            break;
+        }
+        let screen = match plan_one(a, &cheap) {
+            Err(PlacementError::Canceled) => break,
+            r => r?,
+        };
+        if let Some((placement, key)) = screen {
             screened.push((key, k));
+            if best.as_ref().is_none_or(|b| better(key, b.1)) {
+                best = Some((placement, key));
+            }
         }
     }
     screened.sort_by(|a, b| {
@@ -469,15 +510,28 @@ pub(crate) fn plan_every_port(
             .then(b.0 .1.total_cmp(&a.0 .1))
             .then(a.1.cmp(&b.1))
     });
-    let mut best: Option<Scoring> = None;
+    let mut full: Option<Scoring> = None;
     for &(_, k) in screened.iter().take(FULL_ASSIGNMENTS) {
-        if let Some((placement, key)) = plan_one(&assignments[k], opts)? {
-            if best.as_ref().is_none_or(|b| better(key, b.1)) {
-                best = Some((placement, key));
+        if opts.cancel.is_set() {
+            break;
+        }
+        let planned = match plan_one(&assignments[k], opts) {
+            Err(PlacementError::Canceled) => break,
+            r => r?,
+        };
+        if let Some((placement, key)) = planned {
+            if full.as_ref().is_none_or(|b| better(key, b.1)) {
+                full = Some((placement, key));
             }
         }
     }
-    let Some((mut out, _)) = best else {
+    // Canceled: the best full plan, else the best screened one.
+    let chosen = if opts.cancel.is_set() {
+        full.or(best)
+    } else {
+        full
+    };
+    let Some((mut out, _)) = chosen else {
         return Ok(infeasible(
             Method::EveryPort,
             p,

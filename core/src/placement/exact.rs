@@ -543,9 +543,8 @@ impl Capsule {
     }
 }
 
-/// The arm configuration used for the robot–robot check: an IK solution for the port target whose
-/// tip is nearest the mean tip position (a few attempts, map seeds), else the map's representative of
-/// the best candidate bin, else the nominal configuration.
+/// The arm configuration used for the robot–robot check: [`port_solution`], else the nominal
+/// configuration.
 pub fn representative_configuration(
     arm: &ArmModel,
     port: &PortTargets,
@@ -553,8 +552,25 @@ pub fn representative_configuration(
     t0_from_ee: &Isometry3<f64>,
     shift: f64,
 ) -> Vec<f64> {
+    port_solution(arm, port, world_from_base, t0_from_ee, shift)
+        .unwrap_or_else(|| arm.chain.nominal.clone())
+}
+
+/// A representative IK solution of `arm` for `port`: the solution for the port target whose tip is
+/// nearest the mean tip position (the next nearest when it fails, up to eight; a few attempts
+/// each, map seeds), the targets at table height `h0 + shift`. None when none of them is solved.
+///
+/// The same inputs give the same configuration (fixed seeds); it is what the placement node puts
+/// on `/tf_static` for the arm's end effector.
+pub fn port_solution(
+    arm: &ArmModel,
+    port: &PortTargets,
+    world_from_base: &Isometry3<f64>,
+    t0_from_ee: &Isometry3<f64>,
+    shift: f64,
+) -> Option<Vec<f64>> {
     if port.targets.is_empty() {
-        return arm.chain.nominal.clone();
+        return None;
     }
     let mean: Vector3<f64> = port
         .targets
@@ -571,8 +587,8 @@ pub fn representative_configuration(
     let eval = IkEvaluator::new(Default::default(), 0x5eed);
     let mut scratch = SolverScratch::new(arm);
     let base_from_world = world_from_base.inverse();
-    for &i in order.iter().take(8) {
-        let (q, _, _) = eval.solve_target(
+    order.iter().take(8).find_map(|&i| {
+        eval.solve_target(
             arm,
             &base_from_world,
             t0_from_ee,
@@ -580,12 +596,9 @@ pub fn representative_configuration(
             &port.targets[i].world_from_t0,
             i as u64,
             &mut scratch,
-        );
-        if let Some(q) = q {
-            return q;
-        }
-    }
-    arm.chain.nominal.clone()
+        )
+        .0
+    })
 }
 
 /// Capsules of an arm at configuration `q` (links between joint origins, then to E) in the world.

@@ -72,6 +72,9 @@ pub(crate) fn plan_exact(
     // Per table height: each humanoid's candidates, then the best clear combination.
     let mut best_total: Option<(f64, usize, Vec<Candidate>)> = None;
     for &(_, i) in ranked.iter().take(eo.table_heights.max(1)) {
+        if opts.cancel.is_set() {
+            break;
+        }
         let h = heights[i];
         let mut per: Vec<Vec<Candidate>> = Vec::new();
         for (hi, s) in setups.iter().enumerate() {

@@ -31,6 +31,7 @@ use super::targets::{PortTargets, TaskTargets};
 use super::vote::Weighting;
 use super::PlacementError;
 use super::RobotModel;
+use crate::cancel::Cancel;
 use crate::robot::Side;
 use crate::task::base_region::{BasePose, StanceRule};
 use crate::task::procedure::Procedure;
@@ -131,6 +132,10 @@ pub struct PlanOptions {
     pub vote_pool: u32,
     /// How S_B keeps the robot's body off the table and patient (every method).
     pub stance: StanceRule,
+    /// Set by the caller to stop early: the every-port and exact methods return the best found so
+    /// far (infeasible when none); not part of the YAML.
+    #[serde(skip)]
+    pub cancel: Cancel,
 }
 
 impl Default for PlanOptions {
@@ -148,6 +153,7 @@ impl Default for PlanOptions {
             vote_candidates: 4,
             vote_pool: 0,
             stance: StanceRule::default(),
+            cancel: Cancel::default(),
         }
     }
 }
@@ -315,7 +321,11 @@ impl Placement {
 /// Run `opts.method` on `problem`.
 pub fn plan(problem: &Problem, opts: &PlanOptions) -> Result<Placement, PlacementError> {
     let t = Instant::now();
-    let setups = setups(problem, opts)?;
+    // Every-port builds the setups of each assignment itself and keeps the robots apart.
+    let setups = match opts.method {
+        Method::EveryPort => Vec::new(),
+        _ => setups(problem, opts)?,
+    };
     trace("setup", &t);
     let h0 = problem.targets.h0;
     let out = match opts.method {

@@ -86,6 +86,9 @@ pub enum PlacementError {
     MapMismatch { robot: String, reason: String },
     #[error("invalid placement option {field}: {message}")]
     Options { field: String, message: String },
+    /// [`method::PlanOptions::cancel`] was set before the planner had a result to return.
+    #[error("canceled")]
+    Canceled,
 }
 
 impl PlacementError {

@@ -64,6 +64,9 @@ pub(crate) fn setups<'a>(
     let h0 = problem.targets.h0;
     let mut out = Vec::new();
     for (h, model) in problem.robots.iter().enumerate() {
+        if opts.cancel.is_set() {
+            return Err(PlacementError::Canceled);
+        }
         let cfg = &model.robot.config;
         let region = match opts.stance {
             StanceRule::Body => BaseRegion::for_robot(p, h0, cfg)?.with_body(&model.robot, p),

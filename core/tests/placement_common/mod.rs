@@ -6,6 +6,7 @@
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, OnceLock};
 use trocar::capmap::{build, BuildOptions, GridParams};
+use trocar::placement::method::{Method, PlanOptions};
 use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets};
 use trocar::placement::RobotModel;
 use trocar::robot::{resolve_robot, Robot, Side};
@@ -40,4 +41,26 @@ pub fn model(name: &str) -> Arc<RobotModel> {
 /// `n` targets per port of a procedure.
 pub fn targets(procedure: &Procedure, n: usize, seed: u64) -> TaskTargets {
     ConeTargets::default().generate(procedure, n, seed).unwrap()
+}
+
+/// A coarse, quick search of `method` for small maps.
+pub fn small_opts(method: Method) -> PlanOptions {
+    let mut o = PlanOptions {
+        method,
+        optimization_samples: 40,
+        vote_targets: 20,
+        vote_candidates: 2,
+        ..PlanOptions::default()
+    };
+    o.grid.step = 0.1;
+    o.grid.yaw_step_deg = 30.0;
+    o.grid.height_step = 0.1;
+    o.mounts.step_deg = 30.0;
+    o.exact.shortlist = 6;
+    o.exact.fine_starts = 2;
+    o.exact.refine_starts = 1;
+    o.exact.table_heights = 2;
+    o.exact.min_step = 0.02;
+    o.exact.min_yaw_step_deg = 2.0;
+    o
 }

@@ -314,6 +314,9 @@ impl<S: IkSolver> IkEvaluator<S> {
             .map_init(
                 || SolverScratch::new(arm),
                 |scratch, (i, (&done, known))| {
+                    if self.opts.cancel.is_set() {
+                        return (false, 0);
+                    }
                     let free = (!done)
                         .then(|| {
                             known.take().unwrap_or_else(|| {
