@@ -219,15 +219,19 @@ fn plan_result(goal: &PlanPlacementGoal) -> PlanPlacementResult {
                     },
                     predicted_reach: 0.5,
                     verified_reach: 0.25,
+                    ..Default::default()
                 })
                 .collect(),
+            ..Default::default()
         })
         .collect();
     PlanPlacementResult {
+        code: PlanPlacementResult::SUCCESS,
         success: true,
         message: format!("{} via {} seed {}", goal.procedure, goal.method, goal.seed),
         placements,
         elapsed_s: 0.125,
+        ..Default::default()
     }
 }
 

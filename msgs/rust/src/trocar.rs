@@ -79,11 +79,16 @@ pub mod msg {
         pub struct PortReach {
             pub port: u32,
             pub arm: String,
+            /// The port's RCM in `world` at the planned table height [m] (frame `port_<id>`).
+            pub rcm: Point,
+            /// Targets evaluated (0: not verified).
             pub n_targets: u32,
             /// Fraction reachable per the capability map, in `[0, 1]`.
             pub predicted_reach: f64,
             /// Fraction reached by inverse kinematics, in `[0, 1]`.
             pub verified_reach: f64,
+            /// The arm's joints in the placement are an IK solution for a target of this port.
+            pub ik_solution: bool,
         }
     }
 
@@ -95,10 +100,18 @@ pub mod msg {
             pub robot: String,
             /// `world_from_base` (header.frame_id = "world").
             pub base: PoseStamped,
+            /// Left arm's `base_from_ee` at `left_joints`.
+            pub left_ee: TransformStamped,
+            /// Right arm's `base_from_ee` at `right_joints`.
+            pub right_ee: TransformStamped,
             /// Left arm's `ee_from_tool_base`.
             pub left_mount: TransformStamped,
             /// Right arm's `ee_from_tool_base`.
             pub right_mount: TransformStamped,
+            /// Left arm configuration [rad].
+            pub left_joints: Vec<f64>,
+            /// Right arm configuration [rad].
+            pub right_joints: Vec<f64>,
             /// [m]
             pub table_height: f64,
             pub ports: Vec<PortReach>,
@@ -111,11 +124,12 @@ pub mod msg {
         pub struct PortSpec {
             pub id: u32,
             pub tool: String,
-            /// Remote centre of motion in the world frame [m].
+            /// Remote centre of motion in the world frame at the default table height [m]
+            /// (used with `tip_targets`).
             pub rcm: Point,
-            /// Assigned humanoid instance; empty: planner chooses.
+            /// Humanoid `<robot>_<i>` holding the port; empty: the planner chooses (every-port).
             pub humanoid: String,
-            /// Assigned arm; empty: planner chooses.
+            /// Arm holding the port; empty: the planner chooses (every-port).
             pub arm: String,
             /// Tip targets; empty: the planner samples `n_targets`.
             pub tip_targets: PoseArray,
@@ -188,6 +202,7 @@ pub mod srv {
 /// and its `*Goal` / `*Result` / `*Feedback` messages.
 pub mod action {
     use super::msg::{HumanoidPlacement, PortSpec};
+    use crate::geometry_msgs::PoseStamped;
 
     ros_message! {
         "trocar_msgs/action/PlanPlacement_Goal";
@@ -206,11 +221,31 @@ pub mod action {
         "trocar_msgs/action/PlanPlacement_Result";
         /// The plan.
         pub struct PlanPlacementResult {
+            /// One of the constants (`SUCCESS`, ...), on every result.
+            pub code: u8,
+            /// `code == SUCCESS`.
             pub success: bool,
+            /// For people; clients read `code`.
             pub message: String,
-            /// Best first.
+            /// One per humanoid, in humanoid order (on `CANCELED`: the partial best).
             pub placements: Vec<HumanoidPlacement>,
+            /// `world_from_table` at the planned height and tilt.
+            pub table: PoseStamped,
             pub elapsed_s: f64,
+        }
+        consts {
+            /// Planned.
+            SUCCESS: u8 = 0,
+            /// Another goal is running.
+            BUSY: u8 = 1,
+            /// Malformed goal; the message names the field.
+            BAD_GOAL: u8 = 2,
+            /// Valid goal, no placement.
+            INFEASIBLE: u8 = 3,
+            /// Canceled by the client.
+            CANCELED: u8 = 4,
+            /// The node failed.
+            INTERNAL_ERROR: u8 = 5,
         }
     }
 
