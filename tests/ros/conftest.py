@@ -30,6 +30,9 @@ def _pick_domain_id() -> int:
     return random.SystemRandom().randint(1, 101)
 
 
+from placement_client import LATCHED  # noqa: E402
+from suite import NODES, Suite, node_binary, wait_ready  # noqa: E402
+
 DOMAIN_ID = _pick_domain_id()
 # Inherited by the Rust peers and read by rclpy.
 os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
@@ -65,3 +68,31 @@ def ros_node(domain_id, request):
         executor.shutdown(timeout_sec=2)
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+@pytest.fixture(scope="module")
+def suite(ros_node, tmp_path_factory):
+    for n in NODES:
+        if not node_binary(n).exists():
+            pytest.fail(f"{node_binary(n)} is missing: run tests/ros/run.sh (it builds the nodes)")
+    from rcl_interfaces.msg import Log
+
+    node, executor = ros_node
+    rosout = []
+    rosout_sub = node.create_subscription(
+        Log, "/rosout", lambda m: rosout.append(m) if m.name in NODES else None, LATCHED
+    )
+    s = Suite(tmp_path_factory.mktemp("suite"))
+    s.rosout = rosout
+    try:
+        wait_ready(node, executor)
+        yield s
+    finally:
+        node.destroy_subscription(rosout_sub)
+        rc = s.stop()
+        log = s.log()
+        assert rc in (0, 130), f"launcher exited with {rc}; log tail:\n{log[-4000:]}"
+        # Every node logged its clean shutdown and none crashed.
+        for n in NODES:
+            assert f"[{n}]: shutting down" in log, f"{n} did not shut down cleanly:\n{log[-4000:]}"
+        assert "panicked" not in log, log[-4000:]

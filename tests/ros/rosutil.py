@@ -4,6 +4,7 @@ deadlines, and comparing decoded rclpy messages with the JSON the peer printed."
 from __future__ import annotations
 
 import array
+import math
 import json
 import os
 import queue
@@ -13,6 +14,8 @@ import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -155,3 +158,35 @@ def diff(expected: Any, actual: Any, path: str = "") -> list[str]:
     else:
         ok = type(expected) is type(actual) and expected == actual
     return [] if ok else [f"{where}: expected {expected!r}, got {actual!r}"]
+
+
+def make_pose(x, y, z, q=(0.0, 0.0, 0.0, 1.0)):
+    from geometry_msgs.msg import Pose
+
+    p = Pose()
+    p.position.x, p.position.y, p.position.z = float(x), float(y), float(z)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = map(float, q)
+    return p
+
+
+def random_quat(rng):
+    v = rng.normal(size=4)
+    v /= np.linalg.norm(v)
+    return v  # x, y, z, w
+
+
+def quat_to_matrix(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def matrix_to_quat(r):
+    w = math.sqrt(max(0.0, 1 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + r[0, 0] - r[1, 1] - r[2, 2])) / 2, r[2, 1] - r[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - r[0, 0] + r[1, 1] - r[2, 2])) / 2, r[0, 2] - r[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - r[0, 0] - r[1, 1] + r[2, 2])) / 2, r[1, 0] - r[0, 1])
+    return np.array([x, y, z, w])

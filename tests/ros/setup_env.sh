@@ -13,7 +13,8 @@
 #     lib/python3.11/site-packages/numpy} (the wheel build machine). Instead of creating those paths as
 #     links on this machine, the venv's copies of those CMake files are rewritten to point at this
 #     interpreter's include dir and the venv's numpy (same effect, stays inside the venv, no root).
-#  3. colcon builds msgs/trocar_msgs and tests/ros/tf2_msgs into $VENV/ws/install.
+#  3. colcon builds msgs/trocar_msgs and tests/ros/tf2_msgs into ${TROCAR_ROS_WS:-$VENV/ws}/install
+#     (set TROCAR_ROS_WS per checkout when several checkouts with different messages share the venv).
 #     Key: the venv key plus the contents of both packages.
 #  4. checks that msgs/rust/definitions/ (copies of common_interfaces definitions used by the Rust
 #     field test) still equal the installed definitions.
@@ -23,7 +24,7 @@ set -euo pipefail
 HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 REPO=$(cd "$HERE/../.." && pwd)
 VENV=${TROCAR_ROS_VENV:-$HOME/.cache/trocar/ros-venv}
-WS=$VENV/ws
+WS=${TROCAR_ROS_WS:-$VENV/ws}
 log() { echo "[setup_env] $*" >&2; }
 
 # The ROS wheels are built for CPython 3.11 only.
