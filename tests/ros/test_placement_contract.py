@@ -245,6 +245,44 @@ def test_tf_static_is_one_tree_rooted_at_world_matching_the_plan(ros_node, plan)
     assert solved > 0, "no arm at an IK solution: the TF check of the tool shaft is vacuous"
 
 
+def test_every_frame_the_suite_names_reaches_world(ros_node, plan):
+    """The capability maps' and markers' frames too: /tf_static from every publisher (capmap_server
+    and placement), merged as tf2 does."""
+    from tf2_msgs.msg import TFMessage
+    from trocar_msgs.msg import CapabilityMapList
+    from visualization_msgs.msg import MarkerArray
+
+    node, executor = ros_node
+    tfs, maps, markers = [], [], []
+    subs = [
+        node.create_subscription(TFMessage, "/tf_static", tfs.append, LATCHED),
+        node.create_subscription(CapabilityMapList, "/capmap_server/metadata", maps.append, LATCHED),
+        node.create_subscription(MarkerArray, "/capmap_server/markers", markers.append, LATCHED),
+    ]
+    try:
+        named = named_frames(plan)
+
+        def all_named():
+            names = set(named)
+            names |= {m.header.frame_id for lst in maps[-1:] for m in lst.maps}
+            names |= {m.header.frame_id for a in markers for m in a.markers}
+            frames = {t.child_frame_id: t for msg in tfs for t in msg.transforms}
+            return names, frames
+
+        def connected():
+            names, frames = all_named()
+            return maps and markers and names - {"world"} <= set(frames)
+
+        assert spin_until(executor, connected, 30), all_named()[0] - set(all_named()[1])
+        names, frames = all_named()
+        assert any(n.startswith("g1/") for n in names), names  # the maps' frames were collected
+        for n in names:
+            world_from(frames, n)
+    finally:
+        for s in subs:
+            node.destroy_subscription(s)
+
+
 def test_base_pose_is_latched_per_humanoid_in_world(ros_node, plan):
     from geometry_msgs.msg import PoseStamped
 

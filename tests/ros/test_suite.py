@@ -171,7 +171,7 @@ def test_metadata_lists_both_arms_of_each_robot(ros_node, suite):
     for robot in ("g1", "h1"):
         left, right = by[(robot, "left")], by[(robot, "right")]
         assert (left.mirrored, right.mirrored) == (False, True)
-        assert left.header.frame_id == "pelvis"
+        assert left.header.frame_id == f"{robot}/pelvis"
         assert left.voxel_size == pytest.approx(0.1) and (left.n_directions, left.n_rolls) == (12, 4)
         assert left.samples >= 200000 and left.reachable_bins > 0 and left.reachable_voxels > 0
         assert len(left.convergence_samples) == len(left.convergence_reachable_bins) >= 1
@@ -199,7 +199,7 @@ def test_markers_are_small_messages_of_reachable_voxels(ros_node, suite):
             assert len(serialize_message(a)) <= 200_000
             for m in a.markers:
                 assert m.type == Marker.CUBE_LIST and len(m.colors) == len(m.points) > 0
-                assert m.header.frame_id == "pelvis"
+                assert m.header.frame_id == f"{m.ns.split('/')[0]}/pelvis"
         # Right-arm voxels are the left-arm voxels mirrored about y = 0.
         pts = lambda ns: sorted(  # noqa: E731
             (round(p.x, 6), round(p.y, 6), round(p.z, 6)) for a in got for m in a.markers if m.ns == ns for p in m.points

@@ -2,7 +2,9 @@
 # the robot base frame B (the pelvis link), where every voxel holds bins of tool directions x rolls
 # that inverse kinematics reached while sampling.
 #
-# header.frame_id is the base frame the grid is expressed in; header.stamp is when the map was loaded.
+# header.frame_id is the base frame the grid is expressed in, named <robot>/<base frame> (e.g. "g1/pelvis":
+# the robot model, not a placed humanoid <robot>_<i>); capmap_server puts it on /tf_static at the world
+# origin. header.stamp is when the map was loaded.
 
 std_msgs/Header header
 

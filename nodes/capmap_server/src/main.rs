@@ -26,11 +26,12 @@ use trocar::capmap::{BuildEvent, BuildOptions, CapabilityMap, MirroredMap};
 use trocar::robot::{resolve_robot, Robot, Side};
 use trocar_msgs::{
     builtin_interfaces::Time,
-    geometry_msgs::{Point, Pose, Vector3 as MVector3},
+    geometry_msgs::{Point, Pose, Quaternion, Transform, TransformStamped, Vector3 as MVector3},
     msg::{CapabilityMapList, CapabilityMapMetadata},
     qos,
     srv::{QueryReachability, QueryReachabilityRequest, QueryReachabilityResponse},
     std_msgs::{ColorRGBA, Header},
+    tf2_msgs::TFMessage,
     visualization_msgs::{Marker, MarkerArray},
     NodeExt,
 };
@@ -182,6 +183,31 @@ fn load(name: &str, cfg: &Config, progress: &AtomicU64, log: &Logger) -> Result<
     })
 }
 
+/// The frame of a served robot's maps and markers, `<robot>/<base frame>`: the robot model's base,
+/// put on `/tf_static` at the world origin (a model, not a placed humanoid `<robot>_<i>`).
+fn map_frame(s: &Served) -> String {
+    format!("{}/{}", s.robot.name(), s.robot.config.base_frame)
+}
+
+/// `world → <robot>/<base frame>` (identity) for every served robot.
+fn map_frames(states: &BTreeMap<String, State>) -> TFMessage {
+    let transforms = states
+        .values()
+        .filter_map(|st| match st {
+            State::Ready(s) => Some(TransformStamped {
+                header: Header::new(s.loaded, "world"),
+                child_frame_id: map_frame(s),
+                transform: Transform {
+                    translation: MVector3::new(0.0, 0.0, 0.0),
+                    rotation: Quaternion::IDENTITY,
+                },
+            }),
+            _ => None,
+        })
+        .collect();
+    TFMessage { transforms }
+}
+
 fn metadata(s: &Served, side: Side) -> CapabilityMapMetadata {
     let m = s.map.meta();
     let mirrored = side != s.map.arm();
@@ -192,7 +218,7 @@ fn metadata(s: &Served, side: Side) -> CapabilityMapMetadata {
         lo[1] = -(m.bbox.lo[1] + m.bbox.dims[1] as i32);
     }
     CapabilityMapMetadata {
-        header: Header::new(s.loaded, s.robot.config.base_frame.clone()),
+        header: Header::new(s.loaded, map_frame(s)),
         robot: m.robot.clone(),
         arm: side.name().into(),
         model_hash: m.model_hash.clone(),
@@ -243,7 +269,7 @@ fn markers(s: &Served, side: Side, cfg: &Config, budget: usize) -> Vec<MarkerArr
         colors.push(ramp((1.0 + k).ln() / (1.0 + max_count).ln(), cfg.alpha));
     }
     let size = g.params.voxel * stride as f64;
-    let header = Header::new(s.loaded, s.robot.config.base_frame.clone());
+    let header = Header::new(s.loaded, map_frame(s));
     points
         .chunks(cfg.max_points)
         .zip(colors.chunks(cfg.max_points))
@@ -375,6 +401,9 @@ fn run() -> Result<(), BoxError> {
     let markers_pub = ros
         .node
         .ros_publisher::<MarkerArray>(&ros.name("~/markers")?, &qos::latched(cfg.max_messages))?;
+    let tf_pub = ros
+        .node
+        .ros_publisher::<TFMessage>(&ros.name("/tf_static")?, &latched)?;
     let server = ros
         .node
         .ros_server::<QueryReachability>(&ros.name("~/query_reachability")?, &qos::services())?;
@@ -457,6 +486,9 @@ fn run() -> Result<(), BoxError> {
             };
             if let Err(e) = metadata_pub.publish(list) {
                 log.warn(format!("metadata publish failed: {e:?}"));
+            }
+            if let Err(e) = tf_pub.publish(map_frames(&st)) {
+                log.warn(format!("/tf_static publish failed: {e:?}"));
             }
         }
         futures::future::pending::<()>().await;
