@@ -44,6 +44,7 @@ use super::method::Placement;
 use super::mount::Mount;
 use super::targets::{PortTargets, TaskTargets};
 use super::{ArmModel, RobotModel};
+use crate::cancel::Cancel;
 use crate::kinematics::ik::IkScratch;
 use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
 use crate::robot::Side;
@@ -92,6 +93,10 @@ pub struct EvalOptions {
     /// Capsule radius of the arm's links against the table and the patient (m): the clearance
     /// figure ([`PortReach::reached_clear`]), with [`IkEvaluator::with_scene`].
     pub arm_radius: f64,
+    /// Set by the caller to stop early: every target not yet solved counts as unreached (the
+    /// caller discards the result); not part of the YAML.
+    #[serde(skip)]
+    pub cancel: Cancel,
 }
 
 impl Default for EvalOptions {
@@ -110,6 +115,7 @@ impl Default for EvalOptions {
             roll_attempts: 8,
             shaft_radius: 0.005,
             arm_radius: 0.045,
+            cancel: Cancel::default(),
         }
     }
 }
@@ -638,6 +644,9 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
             .map_init(
                 || SolverScratch::new(arm),
                 |scratch, (i, target)| {
+                    if self.opts.cancel.is_set() {
+                        return (None, false, 0, None);
+                    }
                     let (q, predicted, spent) = self.solve_target(
                         arm,
                         &base_from_world,
@@ -693,7 +702,7 @@ impl<S: IkSolver> Evaluator for IkEvaluator<S> {
                 .map_init(
                     || SolverScratch::new(arm),
                     |scratch, (i, target)| {
-                        if solved[i] {
+                        if solved[i] || self.opts.cancel.is_set() {
                             return (None, 0);
                         }
                         let seed = target_seed(self.seed, port.port, i) ^ (pass as u64 + 1);

@@ -333,6 +333,9 @@ impl<S: IkSolver> IkEvaluator<S> {
             .map_init(
                 || SolverScratch::new(arm),
                 |scratch, (i, (sol, known))| {
+                    if self.opts.cancel.is_set() {
+                        return (None, 0);
+                    }
                     let free = sol
                         .is_none()
                         .then(|| {
