@@ -365,7 +365,6 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     let robot = toy_robot("scan");
     let dir = tempfile::tempdir().unwrap();
     let maps = dir.path().join("capmaps");
-    // (A power of two: one of the counts a header without a recorded key is tried with.)
     let o = BuildOptions {
         samples: Some(1 << 18),
         ..opts()
@@ -387,8 +386,9 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     std::fs::remove_file(maps.join("probe.bin")).unwrap();
     // Named for other settings than its header records.
     let renamed = put(&name.replace(&key, "deadbeef"), &bytes);
-    // As revision 2 wrote it: no recorded key, named by revision 2's key of its settings.
-    let rev2 = put(&name.replace(&key, &o.settings_key_at(2)), &old);
+    // Written before headers recorded their build settings (under some older key): the cache
+    // cannot tell what built it.
+    let unrecorded = put(&name.replace(&key, "2c5a2418"), &old);
     // Built by a newer build revision, or written in a newer format (another trocar's).
     let revision = format!(
         "\"build_revision\":{}",
@@ -428,19 +428,6 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(3600))
         .unwrap();
     let notes = put("notes.txt", b"mine");
-    // A header without a recorded key whose sample count is not among those tried.
-    let o300 = opts();
-    let m300 = build(&robot, Side::Left, &o300, &|_| {}).unwrap().0;
-    let p300 = cache_path(dir.path(), &robot, Side::Left, &o300);
-    let untold = put(
-        &p300
-            .file_name()
-            .unwrap()
-            .to_string_lossy()
-            .replace(&o300.settings_key(), &o300.settings_key_at(2)),
-        &without_recorded_settings(&file::to_bytes(&m300)),
-    );
-
     let scan = |named: &dyn Fn(&str) -> Option<Robot>| cache::scan(dir.path(), named).unwrap();
     let this_model = |n: &str| (n == "toy").then(|| toy_robot("scan"));
     let entries = scan(&this_model);
@@ -456,15 +443,19 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         EntryStatus::Stale(r) | EntryStatus::Unknown(r) => r,
         EntryStatus::Current => String::new(),
     };
-    assert_eq!(entries.len(), 12, "{entries:#?}");
+    assert_eq!(entries.len(), 11, "{entries:#?}");
     assert_eq!(status(&current), EntryStatus::Current);
     assert!(
         matches!(status(&renamed), EntryStatus::Unknown(_)),
         "{:?}",
         status(&renamed)
     );
-    assert!(matches!(status(&rev2), EntryStatus::Stale(_)));
-    assert!(reason(&rev2).contains("revision 2"), "{}", reason(&rev2));
+    assert!(matches!(status(&unrecorded), EntryStatus::Stale(_)));
+    assert!(
+        reason(&unrecorded).contains("does not record its build settings"),
+        "{}",
+        reason(&unrecorded)
+    );
     assert!(matches!(status(&other_model), EntryStatus::Unknown(_)));
     assert!(matches!(status(&newer), EntryStatus::Unknown(_)));
     assert!(reason(&newer).contains("newer"), "{}", reason(&newer));
@@ -489,11 +480,6 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     assert!(matches!(status(&fresh_tmp), EntryStatus::Unknown(_)));
     assert!(matches!(status(&old_tmp), EntryStatus::Stale(_)));
     assert!(matches!(status(&notes), EntryStatus::Unknown(_)));
-    assert!(
-        matches!(status(&untold), EntryStatus::Unknown(_)),
-        "{:?}",
-        status(&untold)
-    );
     // An unknown robot: nothing readable is stale.
     for e in scan(&|_| None) {
         if e.robot.is_some() {
@@ -501,7 +487,7 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         }
     }
 
-    let mut want = vec![rev2.clone(), corrupt, old_tmp, past];
+    let mut want = vec![unrecorded.clone(), corrupt, old_tmp, past];
     want.sort();
     let want_bytes: u64 = want
         .iter()
@@ -515,7 +501,6 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
         &renamed,
         &fresh_tmp,
         &notes,
-        &untold,
         &other_model,
         &newer,
         &future,
@@ -530,15 +515,34 @@ fn cache_scan_and_prune_remove_only_what_this_trocar_cannot_load() {
     })
     .unwrap();
     assert!(matches!(out, CacheOutcome::Loaded(_)));
-    // A map cached before the header recorded its key, under this revision's key: current.
+    // A map cached before the header recorded its settings, under this revision's key: stale,
+    // and rebuilt (with the reason) rather than loaded.
     std::fs::write(&current, &old).unwrap();
-    assert_eq!(
+    assert!(matches!(
         cache::scan(dir.path(), &this_model)
             .unwrap()
             .into_iter()
             .find(|e| e.path == current)
             .unwrap()
             .status,
-        EntryStatus::Current
+        EntryStatus::Stale(_)
+    ));
+    let (_, out) = load_or_build(dir.path(), &robot, Side::Left, &o, &|_| {}).unwrap();
+    let CacheOutcome::Built {
+        refused: Some(why), ..
+    } = out
+    else {
+        panic!("expected a rebuild with a reason, got {out:?}")
+    };
+    assert!(
+        matches!(why, CapmapError::SettingsMismatch { .. }),
+        "{why:?}"
     );
+    assert!(why.to_string().contains("not recorded"), "{why}");
+    assert_eq!(std::fs::read(&current).unwrap().len(), bytes.len());
+    let (_, out) = load_or_build(dir.path(), &robot, Side::Left, &o, &|_| {
+        panic!("must not rebuild")
+    })
+    .unwrap();
+    assert!(matches!(out, CacheOutcome::Loaded(_)));
 }

@@ -124,11 +124,11 @@ pub struct FrontierArgs {
     #[arg(long)]
     no_frontier: bool,
     /// Completion also tries the rolls beside the matching roll at each neighbour direction
-    /// (0.35–1 % more bins for about 1.7× the completion's configurations).
+    /// (a few more bins for a much longer completion; see BENCHMARKS.md).
     #[arg(long)]
     diagonal_rolls: bool,
     /// Completion steps hold joints at their limits and re-solve for the others instead of
-    /// clamping (1.5–2.4 % more bins on H1-2, 1.0–1.4 % on G1, 0.3 % on H1; up to 20 % longer).
+    /// clamping (more bins for a longer build; see BENCHMARKS.md).
     #[arg(long)]
     hold_limits: bool,
 }

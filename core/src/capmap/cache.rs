@@ -5,7 +5,7 @@
 //! [`scan`] tells which files are still used and [`prune`] removes the stale ones (`trocar capmap
 //! cache [--prune]`).
 
-use super::build::{build, BuildEvent, BuildOptions, Sampler, BUILD_REVISION};
+use super::build::{build, BuildEvent, BuildOptions, BUILD_REVISION};
 use super::file::{self, Expect, FORMAT_VERSION};
 use super::grid::GridParams;
 use super::map::CapabilityMap;
@@ -76,7 +76,8 @@ pub enum CacheOutcome {
 }
 
 /// The map of `side` at `opts.grid` from the cache, or built (with `opts`) and stored there.
-/// A cached file that fails any check is never used: it is rebuilt, and the reason returned.
+/// A cached file that fails any check (model, arm, grid, recorded settings key) is never used:
+/// it is rebuilt, and the reason returned.
 pub fn load_or_build(
     dir: &Path,
     robot: &Robot,
@@ -92,7 +93,9 @@ pub fn load_or_build(
         grid: Some(opts.grid),
     };
     let refused = if path.is_file() {
-        match file::load_expecting(&path, &want) {
+        match file::load_expecting(&path, &want)
+            .and_then(|map| check_settings(map, &path, &opts.settings_key()))
+        {
             Ok(map) => return Ok((map, CacheOutcome::Loaded(path))),
             Err(e) => Some(e),
         }
@@ -102,6 +105,24 @@ pub fn load_or_build(
     let (map, _) = build(robot, side, opts, progress)?;
     file::save(&map, &path)?;
     Ok((map, CacheOutcome::Built { path, refused }))
+}
+
+/// `map` when its header records the settings key `key` (the file's name promises it).
+fn check_settings(
+    map: CapabilityMap,
+    path: &Path,
+    key: &str,
+) -> Result<CapabilityMap, CapmapError> {
+    match &map.meta().settings_key {
+        Some(k) if k == key => Ok(map),
+        found => Err(CapmapError::SettingsMismatch {
+            path: path.to_path_buf(),
+            found: found
+                .clone()
+                .map_or_else(|| "not recorded".into(), |k| format!("s{k}")),
+            expected: format!("s{key}"),
+        }),
+    }
 }
 
 /// A file under the cache's `capmaps/` and whether this trocar can still use it.
@@ -136,9 +157,9 @@ pub const TEMP_FILE_AGE: Duration = Duration::from_secs(600);
 /// Every file under `dir/capmaps` (sorted by name), each with its [`EntryStatus`]; `robot_named`
 /// gives the current model of a robot name (None: unknown robot; asked once per name). A file is
 /// *stale* only when neither this trocar nor a newer one can load it through the cache:
-/// unreadable (corrupt, truncated, an older format version), built by an older build revision
-/// (told by the header, or for headers written before it recorded one by matching the file's
-/// key), or a temporary file older than [`TEMP_FILE_AGE`]. Everything else this trocar does not
+/// unreadable (corrupt, truncated, an older format version), built by an older build revision,
+/// without recorded build settings (a header written before it recorded them: never loaded,
+/// rebuilt), or a temporary file older than [`TEMP_FILE_AGE`]. Everything else this trocar does not
 /// load is *unknown* and kept: maps of another model of the robot (another checkout may use
 /// them), of a newer format or revision, of an unknown robot, whose settings cannot be told, or
 /// not named by the cache.
@@ -231,6 +252,10 @@ pub fn scan(
     Ok(entries)
 }
 
+/// Why a map whose header does not record its build settings is stale: the cache cannot tell
+/// which settings built it, so it is never loaded (it is rebuilt).
+const UNRECORDED: &str = "its header does not record its build settings (rebuilt when next used)";
+
 /// The status of a readable map `m` stored as `name`, `robot` being its robot's current model.
 fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
     if robot.model_hash != m.model_hash {
@@ -242,7 +267,10 @@ fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
             short_hash(&robot.model_hash)
         ));
     }
-    if let Some(other) = m.build_revision.and_then(other_revision) {
+    let Some(revision) = m.build_revision else {
+        return EntryStatus::Stale(UNRECORDED.into());
+    };
+    if let Some(other) = other_revision(revision) {
         return other;
     }
     let prefix = name_prefix(robot, m.arm, &m.grid);
@@ -252,24 +280,13 @@ fn status_of(robot: &Robot, m: &MapMeta, name: &str) -> EntryStatus {
     let Some(stored_key) = stored_key else {
         return EntryStatus::Unknown("not named by the cache for its robot, arm and grid".into());
     };
-    if let Some(k) = &m.settings_key {
-        return if k == stored_key {
-            EntryStatus::Current
-        } else {
+    match &m.settings_key {
+        Some(k) if k == stored_key => EntryStatus::Current,
+        Some(k) => {
             EntryStatus::Unknown(format!("named for settings s{stored_key}, built with s{k}"))
-        };
-    }
-    // Built before the header recorded its settings key: the settings the header tells, with
-    // the sample counts and completion settings it may have been built with, as each build
-    // revision keyed them.
-    for o in recorded_options(m) {
-        for r in (1..=BUILD_REVISION).rev() {
-            if o.settings_key_at(r) == stored_key {
-                return other_revision(r).unwrap_or(EntryStatus::Current);
-            }
         }
+        None => EntryStatus::Stale(UNRECORDED.into()),
     }
-    EntryStatus::Unknown("its build settings cannot be told from its header".into())
 }
 
 /// The status of a map built by build revision `r` when it is not this trocar's: an older one's
@@ -285,48 +302,6 @@ fn other_revision(r: u32) -> Option<EntryStatus> {
         ))),
         Equal => None,
     }
-}
-
-/// Build options a header without a settings key may have been built with: the settings it
-/// records, with no sample count or one of the counts the CLI and the main job use (powers of
-/// two, or the uniform count it reached), and without a completion in the header also the
-/// default completion (it may not have started). The first checkpoint and the sample limit are
-/// the defaults (the CLI cannot set them).
-fn recorded_options(m: &MapMeta) -> Vec<BuildOptions> {
-    let Ok(sampler) = m.sampler.parse::<Sampler>() else {
-        return Vec::new();
-    };
-    let base = BuildOptions {
-        grid: m.grid,
-        sampler,
-        seed: m.seed,
-        samples: None,
-        growth_threshold: m.growth_threshold,
-        frontier: m.frontier.clone(),
-        mirrored_draws: m.mirrored_draws,
-        ..BuildOptions::default()
-    };
-    let mut samples: Vec<Option<u64>> = vec![None];
-    samples.extend((10..=40).map(|k| Some(1u64 << k)));
-    if let Some(p) = m.convergence.last() {
-        samples.push(Some(p.uniform_samples));
-    }
-    let frontiers = if m.frontier.is_some() {
-        vec![m.frontier.clone()]
-    } else {
-        vec![None, Some(super::build::Frontier::default())]
-    };
-    let mut out = Vec::new();
-    for f in &frontiers {
-        for &s in &samples {
-            out.push(BuildOptions {
-                samples: s,
-                frontier: f.clone(),
-                ..base.clone()
-            });
-        }
-    }
-    out
 }
 
 /// Remove the stale entries (see [`scan`]); returns the removed paths and their bytes.

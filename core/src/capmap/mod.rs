@@ -96,6 +96,14 @@ pub enum CapmapError {
         found: Side,
         expected: Side,
     },
+    #[error(
+        "{path}: capability map was built with settings {found}, expected {expected}; rebuild it"
+    )]
+    SettingsMismatch {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
     #[error("{path}: the file's approach-direction lattice differs from this build's (different trocar version or platform); rebuild it")]
     LatticeMismatch { path: PathBuf },
     #[error(
