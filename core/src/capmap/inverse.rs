@@ -117,11 +117,6 @@ impl<'a> OrientationGroup<'a> {
         self.rt.column(2).into()
     }
 
-    /// ee_from_base rotation as a matrix (exact, f64).
-    pub fn rotation_matrix(&self) -> Matrix3<f64> {
-        self.rt
-    }
-
     /// Reachable voxels of the group.
     pub fn len(&self) -> usize {
         self.row().iter().map(|w| w.count_ones() as usize).sum()

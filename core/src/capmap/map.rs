@@ -645,11 +645,6 @@ impl CapabilityMap {
     pub fn payload_len(&self) -> usize {
         self.storage.bytes().len()
     }
-
-    /// Whether the grid matches `params` (same resolution).
-    pub fn has_grid(&self, params: &GridParams) -> bool {
-        self.meta.grid == *params
-    }
 }
 
 /// Lower ends of the four count classes: 1, 2–3, 4–15, 16 and more (powers of four: a log

@@ -7,7 +7,6 @@
 //! asymmetry.
 
 use super::grid::Bin;
-use super::inverse::InverseEntry;
 use super::map::{CapabilityMap, Lookup};
 use crate::geometry::mirror_y;
 use crate::robot::Side;
@@ -113,20 +112,6 @@ impl<'a> MirroredMap<'a> {
                 .map(|b| self.map.mirror_coords(self.map.bin_coords(b))),
             stored,
         }
-    }
-
-    /// The mirrored inverse map: `S E S⁻¹` for every entry E of the stored inverse map (the
-    /// entry's `bin` stays the stored map's bin).
-    pub fn inverse_entries(&self) -> impl Iterator<Item = InverseEntry> + 'a {
-        self.map.inverse().iter().map(|e| {
-            let [x, y, z, w] = e.rotation;
-            let [tx, ty, tz] = e.translation;
-            InverseEntry {
-                translation: [tx, -ty, tz],
-                rotation: [-x, y, -z, w],
-                ..e
-            }
-        })
     }
 
     /// Every reachable bin of the mirrored arm, in its coordinates, with its count.

@@ -11,7 +11,7 @@ use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
 use super::CapmapError;
 use crate::geometry::mirror_y;
-use crate::kinematics::{fk, fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
+use crate::kinematics::{fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
 use crate::robot::{Robot, Side};
 use nalgebra::{Isometry3, Matrix6xX, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -391,10 +391,4 @@ pub fn beyond_reach(
         reach,
         margin: 3f64.sqrt() * map.grid().params.voxel,
     }
-}
-
-/// FK of a configuration of `side` and whether `map` calls it reachable (for spot checks).
-pub fn reachable_config(map: &CapabilityMap, robot: &Robot, side: Side, q: &[f64]) -> bool {
-    let arm = robot.arm(side);
-    reachable_for(map, side, &fk(arm, &mut ArmScratch::new(arm), q))
 }

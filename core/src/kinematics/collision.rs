@@ -185,10 +185,23 @@ fn shape_capsule(
     ([sphere.0; 2], sphere.1, false)
 }
 
+/// Distance between segments [p1, q1] and [p2, q2] (either may be a point): the one
+/// segment-distance routine of the crate (capsule tests of the arms and of the tools).
+#[inline]
+#[expect(dead_code, reason = "placement::exact's capsule test is to call it")]
+pub(crate) fn segment_distance(
+    p1: &Vector3<f64>,
+    q1: &Vector3<f64>,
+    p2: &Vector3<f64>,
+    q2: &Vector3<f64>,
+) -> f64 {
+    segment_gap(p1, q1, p2, q2).norm()
+}
+
 /// The vector from the closest point of segment [p1, q1] to the closest point of [p2, q2]
 /// (Ericson, Real-Time Collision Detection, 5.1.9); its length is the segments' distance.
 #[inline]
-fn segment_gap(
+pub(crate) fn segment_gap(
     p1: &Vector3<f64>,
     q1: &Vector3<f64>,
     p2: &Vector3<f64>,

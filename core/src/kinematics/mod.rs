@@ -3,7 +3,7 @@
 //! Model/scratch split: [`ArmChain`] is immutable and shared; [`ArmScratch`] is per thread.
 
 mod chain;
-mod collision;
+pub(crate) mod collision;
 mod fk;
 pub mod ik;
 mod jacobian;
