@@ -4,6 +4,7 @@
 pub mod capmap;
 pub mod geometry;
 pub mod kinematics;
+mod linalg;
 pub mod placement;
 pub mod robot;
 pub mod task;

@@ -7,10 +7,8 @@
 
 use super::grid::{Bin, Grid};
 use crate::kinematics::{jacobian, ArmChain, ArmScratch, Frame};
+use crate::linalg::{cholesky, substitute, Square, MAX_DOF};
 use nalgebra::{Matrix6xX, Vector3};
-
-/// Largest arm handled by [`CellTarget::step`].
-pub(crate) const MAX_DOF: usize = 12;
 
 #[inline]
 fn shrink(x: f64, h: f64) -> f64 {
@@ -167,13 +165,13 @@ pub(crate) fn norm2(e: &[f64; 6]) -> f64 {
 /// the generic path does the same arithmetic in the same order.
 #[derive(Clone)]
 pub(crate) struct Normal {
-    l: [[f64; MAX_DOF]; MAX_DOF],
+    l: Square,
     /// Reciprocals of the factor's diagonal (the solves multiply: no division chain).
     inv: [f64; MAX_DOF],
     n: usize,
     /// Columns of the matrix's inverse solved so far (column `i` when bit `i` of `have` is
     /// set), for holding joints at their limits; cleared by every factor.
-    inverse: [[f64; MAX_DOF]; MAX_DOF],
+    inverse: Square,
     have: u32,
 }
 
@@ -273,9 +271,9 @@ impl Normal {
 #[inline(always)]
 #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
 fn hold_body(
-    a: &[[f64; MAX_DOF]; MAX_DOF],
+    a: &Square,
     inv: &[f64; MAX_DOF],
-    cols: &mut [[f64; MAX_DOF]; MAX_DOF],
+    cols: &mut Square,
     have: &mut u32,
     n: usize,
     arm: &ArmChain,
@@ -312,6 +310,7 @@ fn hold_body(
         }
         // (A⁻¹)_CC μ = g₀_C − δ by Cholesky (the block of an SPD matrix's inverse is SPD).
         let mut s = [[0.0f64; MAX_HELD]; MAX_HELD];
+        let mut s_inv = [0.0f64; MAX_HELD];
         let mut mu = [0.0f64; MAX_HELD];
         for r in 0..k {
             for c in 0..r + 1 {
@@ -319,38 +318,10 @@ fn hold_body(
             }
             mu[r] = g0[held[r]] - delta[r];
         }
-        for c in 0..k {
-            let mut d = s[c][c];
-            for t in 0..c {
-                d -= s[c][t] * s[c][t];
-            }
-            if d.is_nan() || d <= 1e-300 {
-                return;
-            }
-            let d = d.sqrt();
-            s[c][c] = d;
-            for r in c + 1..k {
-                let mut v = s[r][c];
-                for t in 0..c {
-                    v -= s[r][t] * s[c][t];
-                }
-                s[r][c] = v / d;
-            }
+        if !cholesky(&mut s, &mut s_inv, k) {
+            return;
         }
-        for r in 0..k {
-            let mut v = mu[r];
-            for t in 0..r {
-                v -= s[r][t] * mu[t];
-            }
-            mu[r] = v / s[r][r];
-        }
-        for r in (0..k).rev() {
-            let mut v = mu[r];
-            for t in r + 1..k {
-                v -= s[t][r] * mu[t];
-            }
-            mu[r] = v / s[r][r];
-        }
+        substitute(&s, &s_inv, k, &mut mu);
         let mut next = g0;
         for c in 0..k {
             for i in 0..n {
@@ -369,7 +340,7 @@ fn hold_body(
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // Cholesky reads best with indices
 fn factor_body(
-    a: &mut [[f64; MAX_DOF]; MAX_DOF],
+    a: &mut Square,
     inv: &mut [f64; MAX_DOF],
     n: usize,
     j: &[f64],
@@ -388,34 +359,14 @@ fn factor_body(
         }
         a[i][i] += lambda * (1.0 + a[i][i]);
     }
-    for c in 0..n {
-        let mut d = a[c][c];
-        for k in 0..c {
-            d -= a[c][k] * a[c][k];
-        }
-        if d <= 1e-300 {
-            return false;
-        }
-        let d = d.sqrt();
-        let r = 1.0 / d;
-        a[c][c] = d;
-        inv[c] = r;
-        for i in c + 1..n {
-            let mut x = a[i][c];
-            for k in 0..c {
-                x -= a[i][k] * a[c][k];
-            }
-            a[i][c] = x * r;
-        }
-    }
-    true
+    cholesky(a, inv, n)
 }
 
 /// g ← (L Lᵀ)⁻¹ JᵀW e for the factor `a` of an `n`-joint arm; false when not finite.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
 fn solve_body(
-    a: &[[f64; MAX_DOF]; MAX_DOF],
+    a: &Square,
     inv: &[f64; MAX_DOF],
     n: usize,
     j: &[f64],
@@ -431,31 +382,6 @@ fn solve_body(
     }
     substitute(a, inv, n, g);
     g[..n].iter().all(|v| v.is_finite())
-}
-
-/// x ← (L Lᵀ)⁻¹ x for the factor `a` (with its diagonal's reciprocals `inv`) of size `n`.
-#[inline(always)]
-#[allow(clippy::needless_range_loop)]
-fn substitute(
-    a: &[[f64; MAX_DOF]; MAX_DOF],
-    inv: &[f64; MAX_DOF],
-    n: usize,
-    x: &mut [f64; MAX_DOF],
-) {
-    for i in 0..n {
-        let mut v = x[i];
-        for k in 0..i {
-            v -= a[i][k] * x[k];
-        }
-        x[i] = v * inv[i];
-    }
-    for i in (0..n).rev() {
-        let mut v = x[i];
-        for k in i + 1..n {
-            v -= a[k][i] * x[k];
-        }
-        x[i] = v * inv[i];
-    }
 }
 
 /// Half the smallest angle between two lattice directions: a lower bound of every direction

@@ -5,6 +5,7 @@
 use super::chain::ArmChain;
 use super::fk::{fk_all, ArmScratch};
 use super::jacobian::jacobian;
+use crate::linalg::{solve_spd, Square, MAX_DOF};
 use nalgebra::{Isometry3, Matrix6xX, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -93,7 +94,6 @@ impl IkScratch {
     }
 }
 
-pub const MAX_DOF: usize = 12;
 /// Every this many iterations the cost must have dropped by STALL_RATIO, or the attempt restarts.
 const STALL_WINDOW: usize = 8;
 const STALL_RATIO: f64 = 0.25;
@@ -121,43 +121,6 @@ fn residual(target: &IkTarget, s: &ArmScratch, w: f64, e: &mut [f64; 6]) -> (f64
             (d.norm(), ax.norm())
         }
     }
-}
-
-/// Solve `a x = b` for symmetric positive definite `a` (n × n, row-major) in place; false if not SPD.
-fn solve_spd(a: &mut [f64; MAX_DOF * MAX_DOF], b: &mut [f64; MAX_DOF], n: usize) -> bool {
-    for j in 0..n {
-        let mut d = a[j * n + j];
-        for k in 0..j {
-            d -= a[j * n + k] * a[j * n + k];
-        }
-        if d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * n + j] = d;
-        for i in j + 1..n {
-            let mut s = a[i * n + j];
-            for k in 0..j {
-                s -= a[i * n + k] * a[j * n + k];
-            }
-            a[i * n + j] = s / d;
-        }
-    }
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= a[i * n + k] * b[k];
-        }
-        b[i] = s / a[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= a[k * n + i] * b[k];
-        }
-        b[i] = s / a[i * n + i];
-    }
-    true
 }
 
 /// Inverse kinematics for `target` (in the base frame).
@@ -200,7 +163,7 @@ pub fn ik(
     };
     let mut e = [0.0; 6];
     let mut e_try = [0.0; 6];
-    let mut a = [0.0; MAX_DOF * MAX_DOF];
+    let mut a: Square = [[0.0; MAX_DOF]; MAX_DOF];
     let mut g = [0.0; MAX_DOF];
     for attempt in 0..opts.max_attempts {
         out.attempts = attempt + 1;
@@ -252,8 +215,8 @@ pub fn ik(
                     for r in 0..rows {
                         s += jac[(r, i)] * jac[(r, k)];
                     }
-                    a[i * n + k] = s;
-                    a[k * n + i] = s;
+                    a[i][k] = s;
+                    a[k][i] = s;
                 }
             }
             let mut improved = false;
@@ -261,7 +224,7 @@ pub fn ik(
                 let mut aa = a;
                 let mut dq = g;
                 for i in 0..n {
-                    aa[i * n + i] += lambda * (1.0 + a[i * n + i]);
+                    aa[i][i] += lambda * (1.0 + a[i][i]);
                 }
                 if !solve_spd(&mut aa, &mut dq, n) {
                     lambda *= 10.0;

@@ -19,7 +19,7 @@ pub const MAX_XML_DEPTH: usize = 32;
 /// Most links (and most joints) of a URDF.
 pub const MAX_LINKS: usize = 4096;
 /// Most actuated joints of an arm (what the IK solver supports).
-pub const MAX_DOF: usize = crate::kinematics::ik::MAX_DOF;
+pub const MAX_DOF: usize = crate::linalg::MAX_DOF;
 /// Largest magnitude of a length: an offset, a shape's size, a prismatic joint's travel (m).
 pub const MAX_LENGTH: f64 = 100.0;
 /// Largest magnitude of an angle: an rpy angle, a revolute joint's limit or value (rad; two turns).

@@ -1,13 +1,14 @@
 //! Per-thread accumulators: counts per bin and voxel, the voxels' representative configurations,
 //! the completion's marks and new bins; and their order-independent merge.
 
-use super::super::boxik::{Normal, MAX_DOF};
+use super::super::boxik::Normal;
 use super::super::grid::{fast_floor, Bin};
 use super::super::huge::HugeArray;
 use super::super::map::{approach_face, quantize, REP_FACES};
 use super::context::Ctx;
 use super::sample::splitmix;
 use crate::kinematics::{ArmScratch, CollisionScratch, Frame};
+use crate::linalg::MAX_DOF;
 use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 

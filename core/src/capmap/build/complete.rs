@@ -2,7 +2,7 @@
 //! unreached neighbour bins (rounds until no new bin turns up), and the order-independent
 //! collection of the new bins that seed the next round.
 
-use super::super::boxik::{norm2, CellTarget, MAX_DOF};
+use super::super::boxik::{norm2, CellTarget};
 use super::super::grid::{Bin, Grid};
 use super::accumulate::{sample_order, Acc, NewBin};
 use super::context::{Ctx, MAX_DIR_NBRS};
@@ -10,6 +10,7 @@ use super::options::Frontier;
 use super::stages::run_units;
 use super::BuildEvent;
 use crate::kinematics::{fk_all, Frame};
+use crate::linalg::MAX_DOF;
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -88,7 +89,7 @@ pub(super) fn complete(
             queue.push_back(sd);
         }
     }
-    for t in ctx.tries.iter() {
+    for t in ctx.tries {
         t.store(0, Ordering::Relaxed);
     }
 }

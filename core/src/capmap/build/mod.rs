@@ -68,12 +68,12 @@ mod stages;
 
 pub use options::{BuildOptions, Frontier, Sampler, BUILD_REVISION};
 
-use super::boxik::MAX_DOF;
 use super::grid::Grid;
 use super::huge::HugeArray;
 use super::map::{CapabilityMap, ConvergencePoint, REP_FACES};
 use super::CapmapError;
 use crate::kinematics::{ArmChain, SelfCollision};
+use crate::linalg::MAX_DOF;
 use crate::robot::{Robot, Side};
 use accumulate::Acc;
 use context::{Ctx, Draw, Parts};

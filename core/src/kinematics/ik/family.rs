@@ -33,8 +33,9 @@
 //! assert!(dp < 1e-4 && da < 1e-3 && (-1.0..=1.0).contains(&s.phi));
 //! ```
 
-use super::{residual, solve_spd, IkScratch, IkTarget, MAX_DOF, STALL_RATIO, STALL_WINDOW};
+use super::{residual, IkScratch, IkTarget, STALL_RATIO, STALL_WINDOW};
 use crate::kinematics::{fk_all, jacobian, ArmChain};
+use crate::linalg::{solve_spd, Square, MAX_DOF};
 use nalgebra::{Isometry3, Vector3};
 
 /// A one-parameter family of end-effector targets in the base frame.
@@ -100,7 +101,7 @@ pub fn ik_family_start(
     let mut cost: f64 = e.iter().map(|v| v * v).sum();
     let mut lambda = 1e-3;
     let mut checkpoint = cost;
-    let mut a = [0.0; MAX_DOF * MAX_DOF];
+    let mut a: Square = [[0.0; MAX_DOF]; MAX_DOF];
     let mut g = [0.0; MAX_DOF];
     for it in 0..opts.max_iterations {
         if ep < opts.position_tolerance && ea < opts.angle_tolerance {
@@ -126,7 +127,7 @@ pub fn ik_family_start(
             let mut aa = a;
             let mut dx = g;
             for i in 0..m {
-                aa[i * m + i] += lambda * (1.0 + a[i * m + i]);
+                aa[i][i] += lambda * (1.0 + a[i][i]);
             }
             if !solve_spd(&mut aa, &mut dx, m) {
                 lambda *= 10.0;
@@ -165,12 +166,12 @@ pub fn ik_family_start(
     })
 }
 
-/// AᵀA (m × m, row-major) and Aᵀe of the 6 × m matrix given by `col(row, column)`.
+/// AᵀA (m × m) and Aᵀe of the 6 × m matrix given by `col(row, column)`.
 fn normal_equations(
     col: &dyn Fn(usize, usize) -> f64,
     e: &[f64; 6],
     m: usize,
-    a: &mut [f64; MAX_DOF * MAX_DOF],
+    a: &mut Square,
     g: &mut [f64; MAX_DOF],
 ) {
     let mut jm = [[0.0; MAX_DOF]; 6];
@@ -183,8 +184,8 @@ fn normal_equations(
         g[i] = (0..6).map(|r| jm[r][i] * e[r]).sum();
         for k in 0..=i {
             let s: f64 = (0..6).map(|r| jm[r][i] * jm[r][k]).sum();
-            a[i * m + k] = s;
-            a[k * m + i] = s;
+            a[i][k] = s;
+            a[k][i] = s;
         }
     }
 }
