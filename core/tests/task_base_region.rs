@@ -44,8 +44,8 @@ fn obstacle_is_the_floor_outline_of_the_tilted_table_and_patient() {
         }
     }
     let (xmin, xmax) = (
-        xs.iter().cloned().fold(f64::INFINITY, f64::min),
-        xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+        xs.iter().copied().fold(f64::INFINITY, f64::min),
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
     );
     // The tilt shortens the outline (cos 20° < 1); patient solids lie on the top (within ~1 cm).
     assert!(region.obstacle.min.x <= xmin + 1e-12 && region.obstacle.min.x > xmin - 0.02);

@@ -168,8 +168,8 @@ fn layouts_follow_the_reference() {
         .ports
         .iter()
         .all(|p| (aim(p) - Vector3::new(0.36, 0.08, 0.14)).norm() < 1e-9));
-    let spread = radii.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-        - radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let spread = radii.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        - radii.iter().copied().fold(f64::INFINITY, f64::min);
     assert!(
         spread < 0.01,
         "top-view distances to the gallbladder {radii:?}"

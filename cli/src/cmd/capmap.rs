@@ -471,7 +471,7 @@ fn info_cmd(a: InfoArgs) -> Result<()> {
 fn map_for(
     robot: &Robot,
     side: Side,
-    map: &Option<PathBuf>,
+    map: Option<&PathBuf>,
     grid: GridParams,
 ) -> Result<(CapabilityMap, PathBuf)> {
     if let Some(path) = map {
@@ -517,7 +517,7 @@ fn query_cmd(a: QueryArgs) -> Result<()> {
     let side: Side = a.arm.parse()?;
     let v = parse_list(&a.pose, "--pose")?;
     let pose = pose_from_xyz_quat(&v).context("--pose")?;
-    let (map, path) = map_for(&robot, side, &a.map, a.grid.params())?;
+    let (map, path) = map_for(&robot, side, a.map.as_ref(), a.grid.params())?;
     let (reachable, bin, count, mirrored) = if map.arm() == side {
         let l = map.lookup(&pose);
         let bin = l.bin.map(|b| {
@@ -568,7 +568,7 @@ fn query_cmd(a: QueryArgs) -> Result<()> {
 fn plot_cmd(a: PlotArgs) -> Result<()> {
     let robot = load_robot(&a.robot)?;
     let side: Side = a.arm.parse()?;
-    let (map, _) = map_for(&robot, side, &a.map, a.grid.params())?;
+    let (map, _) = map_for(&robot, side, a.map.as_ref(), a.grid.params())?;
     if map.arm() != side {
         bail!(
             "the map is of the {} arm; plot the {side} arm's own map (build it with --arm {side})",

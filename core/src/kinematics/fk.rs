@@ -293,6 +293,7 @@ mod tests {
                     let narrow = simd::fk_ee_narrow(arm, &q);
                     // SAFETY: AVX2 checked above.
                     let wide = unsafe { simd::fk_ee_wide(arm, &q) };
+                    // SAFETY: AVX2 checked above.
                     let all = unsafe { simd::fk_all_wide(arm, &mut scratch, &q) };
                     let bits = |f: &Frame| {
                         let mut v: Vec<u64> = f.r.iter().map(|x| x.to_bits()).collect();

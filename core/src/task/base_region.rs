@@ -108,7 +108,7 @@ pub fn rect_gap(a: &OrientedRect, b: &OrientedRect) -> f64 {
     let (ca, cb) = (a.corners(), b.corners());
     let mut best = f64::INFINITY;
     for (pts, poly) in [(&ca, &cb), (&cb, &ca)] {
-        for p in pts.iter() {
+        for p in pts.as_slice() {
             for i in 0..4 {
                 best = best.min(point_segment_distance(p, &poly[i], &poly[(i + 1) % 4]));
             }

@@ -165,7 +165,7 @@ where
         let style = ("sans-serif", 13).into_font();
         let label = |v: f64| {
             if v >= 1000.0 {
-                format!("{:.0e}", v)
+                format!("{v:.0e}")
             } else {
                 format!("{v:.0}")
             }
@@ -255,7 +255,7 @@ fn directions(map: &CapabilityMap, title: &str, path: &Path) -> Result<()> {
             .disable_x_mesh()
             .x_desc("roll (deg)")
             .y_desc("configurations")
-            .y_label_formatter(&|v| format!("{:.1e}", v))
+            .y_label_formatter(&|v| format!("{v:.1e}"))
             .label_style(("sans-serif", 13))
             .draw()
             .map_err(err)?;
