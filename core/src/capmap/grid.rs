@@ -246,13 +246,13 @@ impl Grid {
     }
 
     /// The grid over [`Self::box_for_arm`].
-    pub fn for_arm(params: GridParams, arm: &ArmChain) -> Result<Grid, CapmapError> {
+    pub(crate) fn for_arm(params: GridParams, arm: &ArmChain) -> Result<Grid, CapmapError> {
         params.validate()?;
         Grid::new(params, Grid::box_for_arm(&params, arm))
     }
 
     /// The same resolution over another box (shares the lattice).
-    pub fn with_box(&self, bbox: VoxelBox) -> Grid {
+    pub(crate) fn with_box(&self, bbox: VoxelBox) -> Grid {
         Grid {
             bbox,
             ..self.clone()
@@ -303,7 +303,7 @@ impl Grid {
 
     /// Voxel of a position, None outside the box.
     #[inline]
-    pub fn voxel_of(&self, p: &Vector3<f64>) -> Option<u32> {
+    pub(crate) fn voxel_of(&self, p: &Vector3<f64>) -> Option<u32> {
         let mut v = 0u64;
         for a in 0..3 {
             let i = fast_floor(p[a] * self.inv_voxel);
@@ -356,7 +356,7 @@ impl Grid {
 
     /// Orientation number of a rotation (columns: E's x, y, z axes in the base frame).
     #[inline]
-    pub fn orientation_of(&self, r: &Matrix3<f64>) -> u32 {
+    pub(crate) fn orientation_of(&self, r: &Matrix3<f64>) -> u32 {
         let x: Vector3<f64> = r.column(0).into();
         let y: Vector3<f64> = r.column(1).into();
         let k = self.lattice.nearest(&x);
@@ -367,7 +367,7 @@ impl Grid {
     /// one only when that lands within 1e-4 rad of a bin edge: the same bins, without a libm call
     /// per sample.
     #[inline]
-    pub fn roll_bin_of(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> u32 {
+    pub(crate) fn roll_bin_of(&self, k: usize, x: &Vector3<f64>, y: &Vector3<f64>) -> u32 {
         let (s, c) = self.roll_sin_cos(k, x, y);
         let u = (fast_atan2(s, c) + PI) * self.inv_roll_width;
         let f = u - fast_floor(u);
@@ -436,7 +436,7 @@ impl Grid {
 
     /// D on a [`Frame`] (the FK output).
     #[inline]
-    pub fn discretize_frame(&self, f: &Frame) -> Option<Bin> {
+    pub(crate) fn discretize_frame(&self, f: &Frame) -> Option<Bin> {
         let voxel = self.voxel_of(&f.p)?;
         Some(Bin {
             voxel,

@@ -133,7 +133,7 @@ impl<'a> OrientationGroup<'a> {
     }
 
     /// Compact ids of the group's reachable voxels, ascending.
-    pub fn compact_voxels(&self) -> impl Iterator<Item = usize> + 'a {
+    pub(crate) fn compact_voxels(&self) -> impl Iterator<Item = usize> + 'a {
         self.row().iter().enumerate().flat_map(|(w, &x)| {
             let mut x = x;
             std::iter::from_fn(move || {

@@ -32,7 +32,7 @@ pub const REP_FACES: usize = 6;
 
 /// Face (0..6 = +x, −x, +y, −y, +z, −z) of an approach direction.
 #[inline]
-pub fn approach_face(x: &Vector3<f64>) -> usize {
+pub(crate) fn approach_face(x: &Vector3<f64>) -> usize {
     let (ax, ay, az) = (x.x.abs(), x.y.abs(), x.z.abs());
     if ax >= ay && ax >= az {
         (x.x < 0.0) as usize
@@ -410,7 +410,7 @@ impl CapabilityMap {
 
     /// Whether this map was built for `robot`: the same model hash (URDF and the kinematic part
     /// of robot.yaml) and name. Refused as [`CapmapError::WrongRobot`].
-    pub fn check_robot(&self, robot: &Robot) -> Result<(), CapmapError> {
+    pub(crate) fn check_robot(&self, robot: &Robot) -> Result<(), CapmapError> {
         if self.meta.model_hash != robot.model_hash || self.meta.robot != robot.name() {
             return Err(CapmapError::WrongRobot {
                 map_robot: self.meta.robot.clone(),
@@ -453,11 +453,11 @@ impl CapabilityMap {
         self.sl(&self.r.inverse_rot)
     }
     /// Lattice directions stored in the map.
-    pub fn stored_directions(&self) -> &[f64] {
+    pub(crate) fn stored_directions(&self) -> &[f64] {
         self.sl(&self.r.directions)
     }
     /// Index of compact voxel `c`'s first reachable bin in voxel-major order (`c` up to the count).
-    pub fn voxel_rank_at(&self, c: usize) -> u32 {
+    pub(crate) fn voxel_rank_at(&self, c: usize) -> u32 {
         self.voxel_rank()[c]
     }
     pub(crate) fn words_per_orientation(&self) -> usize {
@@ -498,13 +498,13 @@ impl CapabilityMap {
     }
 
     /// Orientation bitset of compact voxel `c` (bit `o` = orientation `o` reachable).
-    pub fn voxel_orientation_bits(&self, c: usize) -> &[u64] {
+    pub(crate) fn voxel_orientation_bits(&self, c: usize) -> &[u64] {
         &self.voxel_bits()[c * self.words..(c + 1) * self.words]
     }
 
     /// Configuration count of orientation `o` in compact voxel `c` (0 when unreachable).
     #[inline]
-    pub fn compact_count(&self, c: usize, o: u32) -> u8 {
+    pub(crate) fn compact_count(&self, c: usize, o: u32) -> u8 {
         let bits = &self.voxel_bits()[c * self.words..(c + 1) * self.words];
         let (w, b) = (o as usize / 64, o % 64);
         if bits[w] >> b & 1 == 0 {
@@ -559,7 +559,7 @@ impl CapabilityMap {
 
     /// [`Self::lookup`] on a [`Frame`].
     #[inline]
-    pub fn lookup_frame(&self, f: &Frame) -> Lookup {
+    pub(crate) fn lookup_frame(&self, f: &Frame) -> Lookup {
         let Some(v) = self.grid.voxel_of(&f.p) else {
             return Lookup {
                 bin: None,
@@ -599,7 +599,7 @@ impl CapabilityMap {
     }
 
     /// The stored configuration of compact voxel `c`, approach face `f`.
-    pub fn representative_face(&self, c: usize, f: usize) -> Option<Vec<f64>> {
+    pub(crate) fn representative_face(&self, c: usize, f: usize) -> Option<Vec<f64>> {
         let dof = self.meta.dof;
         let reps: &[u16] = self.sl(&self.r.reps);
         let q = &reps[(c * REP_FACES + f) * dof..(c * REP_FACES + f + 1) * dof];
@@ -642,7 +642,7 @@ impl CapabilityMap {
     }
 
     /// Bytes of the stored arrays.
-    pub fn payload_len(&self) -> usize {
+    pub(crate) fn payload_len(&self) -> usize {
         self.storage.bytes().len()
     }
 }
@@ -666,7 +666,7 @@ pub fn encode_count(n: u8) -> u8 {
 
 /// The count a class stands for: its lower end (≥ 1).
 #[inline]
-pub fn decode_count(c: u8) -> u8 {
+pub(crate) fn decode_count(c: u8) -> u8 {
     CLASS_LOW[(c & 3) as usize]
 }
 
@@ -700,7 +700,7 @@ pub fn quantize(q: f64, lo: f64, hi: f64) -> u16 {
 
 /// Inverse of [`quantize`].
 #[inline]
-pub fn dequantize(u: u16, lo: f64, hi: f64) -> f64 {
+pub(crate) fn dequantize(u: u16, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * (u.min(65534) as f64 / 65534.0)
 }
 

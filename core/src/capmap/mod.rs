@@ -3,12 +3,12 @@
 //!
 //! - [`grid`]: the bins and the discretization operator D (and its inverse, the bin centre);
 //! - [`direction`]: the approach-direction lattice with an exact O(1) nearest lookup;
-//! - [`build`]: sampling joint configurations (stratified or random), FK, self-collision,
+//! - [`build`](mod@build): sampling joint configurations (stratified or random), FK, self-collision,
 //!   binning, convergence by doubling; parallel and deterministic;
 //! - [`CapabilityMap`] ([`map`]): the compact map with per-bin and per-voxel counts and IK seeds;
 //! - [`inverse`]: the inverse map S_map⁻¹ (ee_from_base of every reachable bin centre);
 //! - [`mirror`]: the right arm from the left map through S = diag(1, −1, 1);
-//! - [`file`]: the versioned, checksummed, memory-mapped file format; [`cache`]: where built maps live;
+//! - [`file`](mod@file): the versioned, checksummed, memory-mapped file format; [`cache`]: where built maps live;
 //! - [`stats`]: summaries and the aggregates pictured by `trocar capmap plot`;
 //! - [`validate`]: recall, precision (IK) and beyond-reach checks.
 //!

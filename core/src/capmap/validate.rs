@@ -29,7 +29,7 @@ pub struct Recall {
 }
 
 /// Query `side` in `map` (directly, or mirrored when the map is of the other arm).
-pub fn reachable_for(map: &CapabilityMap, side: Side, pose: &Isometry3<f64>) -> bool {
+pub(crate) fn reachable_for(map: &CapabilityMap, side: Side, pose: &Isometry3<f64>) -> bool {
     if map.arm() == side {
         map.lookup(pose).reachable()
     } else {
@@ -328,7 +328,7 @@ fn into_bin(
 
 /// Half the smallest angle between two lattice directions (a lower bound of every direction
 /// cell's inscribed radius).
-pub fn inscribed_radius(map: &CapabilityMap) -> f64 {
+pub(crate) fn inscribed_radius(map: &CapabilityMap) -> f64 {
     super::boxik::inscribed_radius(map.grid().lattice().directions())
 }
 

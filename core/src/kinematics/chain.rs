@@ -18,7 +18,7 @@ impl Frame {
         p: Vector3::new(0.0, 0.0, 0.0),
     };
 
-    pub fn from_iso(t: &Isometry3<f64>) -> Frame {
+    pub(crate) fn from_iso(t: &Isometry3<f64>) -> Frame {
         Frame {
             r: *t.rotation.to_rotation_matrix().matrix(),
             p: t.translation.vector,
@@ -42,7 +42,7 @@ impl Frame {
     }
 
     #[inline(always)]
-    pub fn mul(&self, o: &Frame) -> Frame {
+    pub(crate) fn mul(&self, o: &Frame) -> Frame {
         Frame {
             r: self.r * o.r,
             p: self.p + self.r * o.p,

@@ -107,7 +107,7 @@ pub fn fk_joint(arm: &ArmChain, scratch: &mut ArmScratch, i: usize, q: f64, s: f
 
 /// Completes [`fk_joint`]: base_from_ee from the last joint frame (also stored in `scratch`).
 #[inline]
-pub fn fk_finish(arm: &ArmChain, scratch: &mut ArmScratch) -> Frame {
+pub(crate) fn fk_finish(arm: &ArmChain, scratch: &mut ArmScratch) -> Frame {
     let ee = scratch.frames[arm.dof() - 1].mul(&arm.last_to_ee);
     scratch.base_from_ee = ee;
     ee

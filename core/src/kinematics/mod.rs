@@ -11,7 +11,8 @@ pub mod trig;
 
 pub use chain::{ArmChain, Frame};
 pub use collision::{CollisionScratch, SelfCollision};
-pub use fk::{fk, fk_all, fk_ee, fk_finish, fk_joint, fk_sincos, ArmScratch};
+pub(crate) use fk::fk_finish;
+pub use fk::{fk, fk_all, fk_ee, fk_joint, fk_sincos, ArmScratch};
 pub use ik::{ik, IkOptions, IkOutcome, IkSolution, IkTarget};
 pub use jacobian::jacobian;
 pub use trig::sin_cos;

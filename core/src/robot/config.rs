@@ -19,7 +19,7 @@ pub struct OffsetConfig {
 }
 
 impl OffsetConfig {
-    pub fn iso(&self) -> Isometry3<f64> {
+    pub(crate) fn iso(&self) -> Isometry3<f64> {
         iso_xyz_rpy(self.xyz, self.rpy)
     }
 }

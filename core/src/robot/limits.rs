@@ -29,7 +29,7 @@ pub const MAX_MESH_SCALE: f64 = 1000.0;
 
 /// The physical bound of a joint's value (and limits) by its kind, with its unit: [`MAX_LENGTH`]
 /// m for a prismatic joint, [`MAX_ANGLE`] rad otherwise.
-pub fn joint_bound(kind: JointKind) -> (f64, &'static str) {
+pub(crate) fn joint_bound(kind: JointKind) -> (f64, &'static str) {
     match kind {
         JointKind::Prismatic => (MAX_LENGTH, "m"),
         _ => (MAX_ANGLE, "rad"),
@@ -37,7 +37,7 @@ pub fn joint_bound(kind: JointKind) -> (f64, &'static str) {
 }
 
 /// The bound `max` of a magnitude as messages show it: `±4π rad`, `±100 m`.
-pub fn bound_text(max: f64, unit: &str) -> String {
+pub(crate) fn bound_text(max: f64, unit: &str) -> String {
     if max == MAX_ANGLE && unit == "rad" {
         "±4π rad".to_string()
     } else {
@@ -63,12 +63,12 @@ pub fn check_all(field: &str, values: &[f64], max: f64, unit: &str) -> Result<()
 }
 
 /// `check_all` for lengths (m).
-pub fn check_lengths(field: &str, values: &[f64]) -> Result<(), String> {
+pub(crate) fn check_lengths(field: &str, values: &[f64]) -> Result<(), String> {
     check_all(field, values, MAX_LENGTH, "m")
 }
 
 /// `check_all` for angles (rad).
-pub fn check_angles(field: &str, values: &[f64]) -> Result<(), String> {
+pub(crate) fn check_angles(field: &str, values: &[f64]) -> Result<(), String> {
     check_all(field, values, MAX_ANGLE, "rad")
 }
 
@@ -92,7 +92,7 @@ pub fn read_bounded(path: &Path, max: u64) -> Result<Vec<u8>, RobotError> {
 }
 
 /// [`read_bounded`] as UTF-8 text.
-pub fn read_text_bounded(path: &Path, max: u64) -> Result<String, RobotError> {
+pub(crate) fn read_text_bounded(path: &Path, max: u64) -> Result<String, RobotError> {
     String::from_utf8(read_bounded(path, max)?).map_err(|e| RobotError::Io {
         path: path.to_path_buf(),
         source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),

@@ -112,7 +112,7 @@ impl Robot {
     }
 
     /// Refuse joint values of `side`'s arm that are not finite or past the physical bound of their
-    /// joint's kind ([`MAX_ANGLE`] rad, [`MAX_LENGTH`] m), naming the joint. Values outside the
+    /// joint's kind ([`MAX_ANGLE`](super::limits::MAX_ANGLE) rad, [`MAX_LENGTH`] m), naming the joint. Values outside the
     /// joint limits but within the bounds pass (see [`ArmChain::within_limits`]).
     pub fn check_arm_values(&self, side: Side, q: &[f64]) -> Result<(), RobotError> {
         let arm = self.arm(side);
@@ -189,7 +189,7 @@ impl Robot {
     }
 
     /// Whether two links may touch (listed in `allowed_collisions`, or the same link).
-    pub fn allowed_pair(&self, a: usize, b: usize) -> bool {
+    pub(crate) fn allowed_pair(&self, a: usize, b: usize) -> bool {
         if a == b {
             return true;
         }
@@ -291,7 +291,7 @@ pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
 }
 
 /// The robots directory (see [`resolve_robot`]).
-pub fn robots_dir() -> PathBuf {
+pub(crate) fn robots_dir() -> PathBuf {
     std::env::var_os(ROBOTS_DIR_ENV)
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots"))
@@ -450,7 +450,7 @@ fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
 
 /// SHA-256 (hex) of the URDF text and the map-relevant fields of the configuration (see
 /// [`Robot::model_hash`]), serialized canonically (JSON of sorted maps).
-pub fn kinematic_hash(config: &RobotConfig, urdf_text: &str) -> String {
+pub(crate) fn kinematic_hash(config: &RobotConfig, urdf_text: &str) -> String {
     let kinematic = serde_json::json!({
         "base_frame": config.base_frame,
         "locked_joints": config.locked_joints,

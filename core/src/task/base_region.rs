@@ -50,7 +50,7 @@ impl Rect2 {
         p.x >= self.min.x && p.x <= self.max.x && p.y >= self.min.y && p.y <= self.max.y
     }
 
-    pub fn as_oriented(&self) -> OrientedRect {
+    pub(crate) fn as_oriented(&self) -> OrientedRect {
         OrientedRect {
             centre: (self.min + self.max) / 2.0,
             half: (self.max - self.min) / 2.0,

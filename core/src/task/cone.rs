@@ -32,7 +32,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use std::f64::consts::{PI, TAU};
 
 /// The reference volume formula V = π tan²(θ/2) (r_max³ − r_min³) / 3 (m³ for metres).
-pub fn cone_volume(span: f64, r_min: f64, r_max: f64) -> f64 {
+pub(crate) fn cone_volume(span: f64, r_min: f64, r_max: f64) -> f64 {
     PI * (span / 2.0).tan().powi(2) * (r_max.powi(3) - r_min.powi(3)) / 3.0
 }
 
@@ -111,7 +111,7 @@ impl Cone {
     }
 
     /// Smallest and largest distance of a cone point from the apex: `[r_min, r_max / cos α]`.
-    pub fn distance_range(&self) -> [f64; 2] {
+    pub(crate) fn distance_range(&self) -> [f64; 2] {
         [self.r_min, self.r_max / self.half_angle.cos()]
     }
 
@@ -246,7 +246,7 @@ pub fn uniformity_chi2(
 }
 
 /// P(X ≥ x) for X ~ χ²(dof), Wilson–Hilferty cube-root normal approximation.
-pub fn chi2_upper_tail(x: f64, dof: usize) -> f64 {
+pub(crate) fn chi2_upper_tail(x: f64, dof: usize) -> f64 {
     if dof == 0 {
         return if x > 0.0 { 0.0 } else { 1.0 };
     }

@@ -53,7 +53,7 @@ use std::path::{Path, PathBuf};
 pub const CONFIG_DIR_ENV: &str = "TROCAR_CONFIG_DIR";
 
 /// `$TROCAR_CONFIG_DIR`, else the project's `config/` directory.
-pub fn config_dir() -> PathBuf {
+pub(crate) fn config_dir() -> PathBuf {
     std::env::var_os(CONFIG_DIR_ENV)
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../config"))

@@ -198,7 +198,7 @@ impl Procedure {
     }
 
     /// Whether some port leaves its humanoid or arm to the planner.
-    pub fn has_open_ports(&self) -> bool {
+    pub(crate) fn has_open_ports(&self) -> bool {
         self.ports.iter().any(|p| p.humanoid_open || p.arm_open)
     }
 
@@ -285,7 +285,7 @@ impl Procedure {
     }
 
     /// The procedure with its ports on the arms of `assignment` (checked like a loaded file).
-    pub fn with_assignment(&self, assignment: &Assignment) -> Result<Procedure, TaskError> {
+    pub(crate) fn with_assignment(&self, assignment: &Assignment) -> Result<Procedure, TaskError> {
         let mut out = self.clone();
         for &(id, h, side) in assignment {
             let port = out

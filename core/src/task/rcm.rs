@@ -94,7 +94,7 @@ pub struct RcmCandidate {
 
 /// The tip pose a candidate reproduces: the target itself, or for a roll-free scope the target rolled
 /// by the candidate's φ about its viewing (= shaft) axis.
-pub fn candidate_tip(
+pub(crate) fn candidate_tip(
     tool: &Tool,
     world_from_tip: &Isometry3<f64>,
     cand: &RcmCandidate,

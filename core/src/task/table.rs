@@ -68,7 +68,7 @@ impl Table {
     }
 
     /// The table top as a box solid in `T`.
-    pub fn top_solid(&self) -> Solid {
+    pub(crate) fn top_solid(&self) -> Solid {
         Solid::Box {
             centre: Vector3::new(0.0, 0.0, -self.top.thickness / 2.0),
             half_extents: Vector3::new(self.top.length, self.top.width, self.top.thickness) / 2.0,
@@ -137,7 +137,7 @@ impl Solid {
     }
 
     /// Corners of an axis-aligned bounding box in `T`.
-    pub fn aabb_corners(&self) -> [Vector3<f64>; 8] {
+    pub(crate) fn aabb_corners(&self) -> [Vector3<f64>; 8] {
         let (lo, hi) = match self {
             Solid::Box {
                 centre,
@@ -158,7 +158,7 @@ impl Solid {
     }
 
     /// Lowest point (z in `W`) of the bounding box when `T` is placed by `world_from_table`.
-    pub fn lowest_z(&self, world_from_table: &Isometry3<f64>) -> f64 {
+    pub(crate) fn lowest_z(&self, world_from_table: &Isometry3<f64>) -> f64 {
         self.aabb_corners()
             .iter()
             .map(|c| (world_from_table * Point3::from(*c)).z)

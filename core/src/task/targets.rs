@@ -205,7 +205,7 @@ pub fn verify_candidate(
 }
 
 /// Statistics over targets, verifying every candidate with [`verify_candidate`].
-pub fn candidate_stats(
+pub(crate) fn candidate_stats(
     tool: &Tool,
     world_p_rcm: &Vector3<f64>,
     targets: &[TipTarget],

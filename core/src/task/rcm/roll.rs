@@ -140,7 +140,7 @@ impl RollFamily {
     }
 
     /// ᵂT_t0 of [`Self::candidate_at`] alone (no allocation).
-    pub fn pose_at(&self, phi: f64, branch: usize) -> Option<Isometry3<f64>> {
+    pub(crate) fn pose_at(&self, phi: f64, branch: usize) -> Option<Isometry3<f64>> {
         match &self.kind {
             Kind::Scope { .. } => self.candidate_at(phi, branch).map(|c| c.world_from_t0),
             Kind::Wristed(f) => f.pose_at(phi, branch),
