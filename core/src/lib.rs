@@ -5,6 +5,7 @@ pub mod cancel;
 pub mod capmap;
 pub mod geometry;
 pub mod kinematics;
+mod linalg;
 pub mod placement;
 pub mod robot;
 pub mod task;

@@ -117,11 +117,6 @@ impl<'a> OrientationGroup<'a> {
         self.rt.column(2).into()
     }
 
-    /// ee_from_base rotation as a matrix (exact, f64).
-    pub fn rotation_matrix(&self) -> Matrix3<f64> {
-        self.rt
-    }
-
     /// Reachable voxels of the group.
     pub fn len(&self) -> usize {
         self.row().iter().map(|w| w.count_ones() as usize).sum()
@@ -138,7 +133,7 @@ impl<'a> OrientationGroup<'a> {
     }
 
     /// Compact ids of the group's reachable voxels, ascending.
-    pub fn compact_voxels(&self) -> impl Iterator<Item = usize> + 'a {
+    pub(crate) fn compact_voxels(&self) -> impl Iterator<Item = usize> + 'a {
         self.row().iter().enumerate().flat_map(|(w, &x)| {
             let mut x = x;
             std::iter::from_fn(move || {

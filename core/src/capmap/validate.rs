@@ -11,7 +11,7 @@ use super::map::{CapabilityMap, REP_FACES};
 use super::mirror::MirroredMap;
 use super::CapmapError;
 use crate::geometry::mirror_y;
-use crate::kinematics::{fk, fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
+use crate::kinematics::{fk_all, ArmChain, ArmScratch, CollisionScratch, SelfCollision};
 use crate::robot::{Robot, Side};
 use nalgebra::{Isometry3, Matrix6xX, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -29,7 +29,7 @@ pub struct Recall {
 }
 
 /// Query `side` in `map` (directly, or mirrored when the map is of the other arm).
-pub fn reachable_for(map: &CapabilityMap, side: Side, pose: &Isometry3<f64>) -> bool {
+pub(crate) fn reachable_for(map: &CapabilityMap, side: Side, pose: &Isometry3<f64>) -> bool {
     if map.arm() == side {
         map.lookup(pose).reachable()
     } else {
@@ -328,7 +328,7 @@ fn into_bin(
 
 /// Half the smallest angle between two lattice directions (a lower bound of every direction
 /// cell's inscribed radius).
-pub fn inscribed_radius(map: &CapabilityMap) -> f64 {
+pub(crate) fn inscribed_radius(map: &CapabilityMap) -> f64 {
     super::boxik::inscribed_radius(map.grid().lattice().directions())
 }
 
@@ -391,10 +391,4 @@ pub fn beyond_reach(
         reach,
         margin: 3f64.sqrt() * map.grid().params.voxel,
     }
-}
-
-/// FK of a configuration of `side` and whether `map` calls it reachable (for spot checks).
-pub fn reachable_config(map: &CapabilityMap, robot: &Robot, side: Side, q: &[f64]) -> bool {
-    let arm = robot.arm(side);
-    reachable_for(map, side, &fk(arm, &mut ArmScratch::new(arm), q))
 }

@@ -50,7 +50,7 @@ impl Rect2 {
         p.x >= self.min.x && p.x <= self.max.x && p.y >= self.min.y && p.y <= self.max.y
     }
 
-    pub fn as_oriented(&self) -> OrientedRect {
+    pub(crate) fn as_oriented(&self) -> OrientedRect {
         OrientedRect {
             centre: (self.min + self.max) / 2.0,
             half: (self.max - self.min) / 2.0,
@@ -108,7 +108,7 @@ pub fn rect_gap(a: &OrientedRect, b: &OrientedRect) -> f64 {
     let (ca, cb) = (a.corners(), b.corners());
     let mut best = f64::INFINITY;
     for (pts, poly) in [(&ca, &cb), (&cb, &ca)] {
-        for p in pts.iter() {
+        for p in pts.as_slice() {
             for i in 0..4 {
                 best = best.min(point_segment_distance(p, &poly[i], &poly[(i + 1) % 4]));
             }
