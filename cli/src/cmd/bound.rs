@@ -120,6 +120,6 @@ pub fn run(a: BoundArgs) -> Result<()> {
             }
         );
     }
-    println!("{:.1} s", seconds);
+    println!("{seconds:.1} s");
     Ok(())
 }

@@ -184,7 +184,10 @@ pub fn load_models(
             CacheOutcome::Loaded(p) => {
                 pb.finish_with_message(format!("map {name}: loaded {}", p.display()))
             }
-            CacheOutcome::Built { path, .. } => {
+            CacheOutcome::Built { path, refused } => {
+                if let Some(e) = refused {
+                    eprintln!("trocar: refused the cached map ({e}); rebuilt it");
+                }
                 pb.finish_with_message(format!("map {name}: built {}", path.display()))
             }
         }

@@ -188,7 +188,6 @@ fn shape_capsule(
 /// Distance between segments [p1, q1] and [p2, q2] (either may be a point): the one
 /// segment-distance routine of the crate (capsule tests of the arms and of the tools).
 #[inline]
-#[expect(dead_code, reason = "placement::exact's capsule test is to call it")]
 pub(crate) fn segment_distance(
     p1: &Vector3<f64>,
     q1: &Vector3<f64>,

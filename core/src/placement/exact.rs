@@ -489,57 +489,10 @@ pub struct Capsule {
     pub radius: f64,
 }
 
-/// Distance between segments p0–p1 and q0–q1.
-pub fn segment_distance(
-    p0: &Vector3<f64>,
-    p1: &Vector3<f64>,
-    q0: &Vector3<f64>,
-    q1: &Vector3<f64>,
-) -> f64 {
-    let d1 = p1 - p0;
-    let d2 = q1 - q0;
-    let r = p0 - q0;
-    let a = d1.dot(&d1);
-    let e = d2.dot(&d2);
-    let f = d2.dot(&r);
-    let (s, t);
-    if a <= 1e-15 && e <= 1e-15 {
-        return r.norm();
-    }
-    if a <= 1e-15 {
-        s = 0.0;
-        t = (f / e).clamp(0.0, 1.0);
-    } else {
-        let c = d1.dot(&r);
-        if e <= 1e-15 {
-            t = 0.0;
-            s = (-c / a).clamp(0.0, 1.0);
-        } else {
-            let b = d1.dot(&d2);
-            let denom = a * e - b * b;
-            let mut s0 = if denom > 1e-15 {
-                ((b * f - c * e) / denom).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let mut t0 = (b * s0 + f) / e;
-            if t0 < 0.0 {
-                t0 = 0.0;
-                s0 = (-c / a).clamp(0.0, 1.0);
-            } else if t0 > 1.0 {
-                t0 = 1.0;
-                s0 = ((b - c) / a).clamp(0.0, 1.0);
-            }
-            s = s0;
-            t = t0;
-        }
-    }
-    ((p0 + d1 * s) - (q0 + d2 * t)).norm()
-}
-
 impl Capsule {
     pub fn overlaps(&self, o: &Capsule) -> bool {
-        segment_distance(&self.a, &self.b, &o.a, &o.b) < self.radius + o.radius
+        crate::kinematics::collision::segment_distance(&self.a, &self.b, &o.a, &o.b)
+            < self.radius + o.radius
     }
 }
 

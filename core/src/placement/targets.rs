@@ -41,18 +41,6 @@ pub struct PortTargets {
 }
 
 impl PortTargets {
-    /// Mean tool-base candidates per target.
-    pub fn mean_candidates(&self) -> f64 {
-        if self.targets.is_empty() {
-            return 0.0;
-        }
-        self.targets
-            .iter()
-            .map(|t| t.world_from_t0.len())
-            .sum::<usize>() as f64
-            / self.targets.len() as f64
-    }
-
     /// The port without its targets.
     pub fn clone_header(&self) -> PortTargets {
         PortTargets {

@@ -516,22 +516,3 @@ pub fn run_work(input: &VoteInput, table: &RunTable) -> u64 {
     }
     total
 }
-
-/// Votes the efficient form visits for these inputs (Σ over i, k, b of |V_o|), for benchmarks.
-pub fn vote_work(input: &VoteInput) -> u64 {
-    let arm = input.arm;
-    let yaws = yaw_table(input.grid);
-    let inv = arm.map.inverse();
-    let mut total = 0u64;
-    for t0 in input.world_from_t0 {
-        for m in &input.mounts.mounts {
-            let pose = ee_pose(t0, &m.t0_from_ee());
-            for &(s, c) in &yaws {
-                total += inv
-                    .group(arm.orientation_bin(&rz_t_mul(s, c, &pose.r)))
-                    .len() as u64;
-            }
-        }
-    }
-    total
-}
