@@ -63,9 +63,15 @@ fn bounds(
     quick: bool,
     seed: u64,
 ) -> Result<Vec<CellBound>> {
-    let mut opts = BoundOptions::default();
+    // A budget of verified stances keeps the main job's time: where it runs out, the figure is
+    // still an upper bound over the grid (marked in the report).
+    let mut opts = BoundOptions {
+        max_stances: 300,
+        ..BoundOptions::default()
+    };
     if quick {
         (opts.step, opts.yaw_step_deg, opts.height_step) = (0.06, 15.0, 0.1);
+        opts.max_stances = 50;
     }
     let mut out = Vec::new();
     if samples == 0 {
