@@ -13,9 +13,9 @@ eval "$EXPORTS"
 echo "[ros tests] environment ready in $((SECONDS - t0)) s (venv $TROCAR_ROS_VENV)" >&2
 
 t0=$SECONDS
-# Every node of the suite: the tests fail on a missing binary.
-NODE_PKGS=(-p trocar-capmap-server -p trocar-port-planner -p trocar-placement-node)
-(cd "$REPO" && cargo build --release -p trocar-msgs --examples && cargo build --release "${NODE_PKGS[@]}")
+# Every node of the suite and the msgs peers (the tests fail on a missing binary). Built for the
+# whole workspace, so the features match `cargo test --workspace` and nothing is compiled twice.
+(cd "$REPO" && cargo build --release --workspace --bins --examples)
 echo "[ros tests] Rust peers built in $((SECONDS - t0)) s" >&2
 
 cd "$HERE"
