@@ -80,7 +80,7 @@ impl Default for EveryPortOptions {
             polish_rounds: 2,
             mounts: MountOptions {
                 range_deg: 90.0,
-                step_deg: 45.0,
+                step_deg: 30.0,
                 rolls_deg: vec![0.0],
             },
             map_targets: 300,
