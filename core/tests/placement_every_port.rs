@@ -12,24 +12,12 @@ use trocar::placement::RobotModel;
 use trocar::robot::Side;
 use trocar::task::procedure::{procedures_dir, Procedure};
 
+/// The shared small-map search, a little finer, with a short every-port ranking.
 fn opts(method: Method) -> PlanOptions {
-    let mut o = PlanOptions {
-        method,
-        optimization_samples: 60,
-        vote_targets: 20,
-        vote_candidates: 2,
-        ..PlanOptions::default()
-    };
+    let mut o = placement_common::small_opts(method);
+    o.optimization_samples = 60;
     o.grid.step = 0.08;
     o.grid.yaw_step_deg = 20.0;
-    o.grid.height_step = 0.1;
-    o.mounts.step_deg = 30.0;
-    o.exact.shortlist = 6;
-    o.exact.fine_starts = 2;
-    o.exact.refine_starts = 1;
-    o.exact.table_heights = 2;
-    o.exact.min_step = 0.02;
-    o.exact.min_yaw_step_deg = 2.0;
     o.every_port.ik_targets = 30;
     o.every_port.table_heights = 2;
     o.every_port.polish_rounds = 1;

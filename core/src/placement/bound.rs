@@ -399,18 +399,22 @@ impl Search<'_> {
                 let hits = chunk
                     .par_iter()
                     .enumerate()
-                    .filter(|(k, t)| {
-                        let poses: Vec<Vector3<f64>> = t
-                            .world_from_t0
-                            .iter()
-                            .map(|w| {
-                                base_from_world
-                                    .transform_point(&(w.translation.vector + shift).into())
-                                    .coords
-                            })
-                            .collect();
-                        self.reachable(a.chain, &poses, (reached + missed + k) as u64)
-                    })
+                    .map_init(
+                        || IkScratch::new(a.chain),
+                        |scratch, (k, t)| {
+                            let poses: Vec<Vector3<f64>> = t
+                                .world_from_t0
+                                .iter()
+                                .map(|w| {
+                                    base_from_world
+                                        .transform_point(&(w.translation.vector + shift).into())
+                                        .coords
+                                })
+                                .collect();
+                            self.reachable(a.chain, scratch, &poses, (reached + missed + k) as u64)
+                        },
+                    )
+                    .filter(|&hit| hit)
                     .count();
                 reached += hits;
                 missed += chunk.len() - hits;
@@ -428,7 +432,13 @@ impl Search<'_> {
     }
 
     /// Whether E can reach within `offset` (plus 1 mm) of one of `base_from_t0` positions.
-    fn reachable(&self, chain: &ArmChain, base_from_t0: &[Vector3<f64>], seed: u64) -> bool {
+    fn reachable(
+        &self,
+        chain: &ArmChain,
+        scratch: &mut IkScratch,
+        base_from_t0: &[Vector3<f64>],
+        seed: u64,
+    ) -> bool {
         let s = chain.shoulder();
         let reach = chain.reach_bound() + self.offset;
         let opts = IkOptions {
@@ -438,12 +448,11 @@ impl Search<'_> {
             seed: seed ^ 0xb0_07d5,
             ..IkOptions::default()
         };
-        let mut scratch = IkScratch::new(chain);
         base_from_t0.iter().any(|p| {
             (p - s).norm() <= reach
                 && !ik(
                     chain,
-                    &mut scratch,
+                    scratch,
                     &IkTarget::Position(*p),
                     &opts,
                     &[],
