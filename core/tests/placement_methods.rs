@@ -248,3 +248,72 @@ fn the_heuristic_moves_its_base_to_the_nearest_admissible_stance() {
     // The formula's bases stand under the table: both were moved, and say so.
     assert!(h.humanoids.iter().all(|x| x.note.is_some()));
 }
+
+/// The exact objective's counts (whose orientation bins are kept per base yaw) equal a count made
+/// target by target through the arm's map lookup, whatever yaws were asked before and in what
+/// order: more yaws than the cache keeps, each asked twice, at several positions and heights.
+#[test]
+fn exact_counts_match_the_map_lookup_at_every_yaw() {
+    use trocar::kinematics::Frame;
+    use trocar::placement::exact::ArmObjective;
+    use trocar::placement::mount::{MountOptions, MountSet};
+    use trocar::robot::Side;
+    let m = model("h1_2");
+    let p = Procedure::load_named("cholecystectomy").unwrap();
+    let t = targets(&p, 12, 3);
+    let port = t.arm_port(0, Side::Left).unwrap();
+    let arm = m.arm(Side::Left);
+    let mounts = MountSet::new(
+        &MountOptions {
+            range_deg: 60.0,
+            step_deg: 30.0,
+            rolls_deg: vec![0.0],
+        },
+        m.robot.config.tool_mount.translation,
+    )
+    .unwrap();
+    let obj = ArmObjective::new(arm, port, &mounts, t.h0);
+    let all = (1u64 << mounts.len()) - 1;
+    let by_lookup = |x: f64, y: f64, yaw: f64, r: f64| -> Vec<u32> {
+        let world_from_base = Isometry3::from_parts(
+            Translation3::new(x, y, r + t.h0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        let base_from_world = world_from_base.inverse();
+        mounts
+            .mounts
+            .iter()
+            .map(|mount| {
+                let t0_from_ee = mount.t0_from_ee();
+                port.targets
+                    .iter()
+                    .filter(|target| {
+                        target.world_from_t0.iter().any(|w| {
+                            let pose = base_from_world * w * t0_from_ee;
+                            let f = Frame {
+                                r: *pose.rotation.to_rotation_matrix().matrix(),
+                                p: pose.translation.vector,
+                            };
+                            arm.lookup(&f).count > 0
+                        })
+                    })
+                    .count() as u32
+            })
+            .collect()
+    };
+    let mut nonzero = 0;
+    for round in 0..2 {
+        for k in 0..300 {
+            let yaw = -std::f64::consts::PI + k as f64 * 0.021;
+            let (x, y, r) = (
+                port.rcm.x - 0.45 * yaw.cos() + 0.01 * round as f64,
+                port.rcm.y - 0.45 * yaw.sin(),
+                0.3 + 0.05 * (k % 3) as f64,
+            );
+            let got = obj.counts(x, y, yaw, r, all);
+            assert_eq!(got, by_lookup(x, y, yaw, r), "yaw {yaw}, round {round}");
+            nonzero += got.iter().any(|&c| c > 0) as usize;
+        }
+    }
+    assert!(nonzero > 100, "only {nonzero} bases reach any target");
+}

@@ -502,6 +502,13 @@ impl CapabilityMap {
         &self.voxel_bits()[c * self.words..(c + 1) * self.words]
     }
 
+    /// Whether orientation `o` of compact voxel `c` is reachable ([`Self::compact_count`] > 0).
+    #[inline]
+    pub(crate) fn compact_reachable(&self, c: usize, o: u32) -> bool {
+        let w = self.voxel_bits()[c * self.words + o as usize / 64];
+        w >> (o % 64) & 1 == 1
+    }
+
     /// Configuration count of orientation `o` in compact voxel `c` (0 when unreachable).
     #[inline]
     pub(crate) fn compact_count(&self, c: usize, o: u32) -> u8 {

@@ -352,6 +352,16 @@ impl BaseGrid {
         j < self.crouches.len() && self.admitted[p] >> (i * self.crouches.len() + j) & 1 == 1
     }
 
+    /// Planar poses (x, y, ψ) of the cells S_B admits standing (the first crouch level) with the
+    /// table at height index `i`.
+    pub fn standing_cells(&self, i: usize) -> Vec<(f64, f64, f64)> {
+        let bit = i * self.crouches.len();
+        (0..self.planar.len())
+            .filter(|&p| self.admitted[p] >> bit & 1 == 1)
+            .map(|p| self.planar_pose(p))
+            .collect()
+    }
+
     /// The window's floor rectangle.
     pub fn window(&self) -> Rect2 {
         Rect2 {

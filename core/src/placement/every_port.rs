@@ -183,13 +183,12 @@ impl Search<'_> {
     fn height_scan(&self, i: usize) -> (f64, Vec<Starts>) {
         let mut worst = f64::INFINITY;
         let mut starts = Vec::new();
-        for (hi, hm) in self.humanoids.iter().enumerate() {
+        for hm in &self.humanoids {
             let g = &hm.setup.grid;
             let h = g.table_heights[i];
             let r = g.standing_z - g.crouches[0] - h;
-            let cells: Starts = (0..g.planar_len()).map(|m| g.planar_pose(m)).collect();
-            let feas = self.feasible(hi, h, &[]);
-            let best = coarse_scan(&hm.coarse, &feas, &cells, r, self.opts.exact.shortlist);
+            let cells = g.standing_cells(i);
+            let best = coarse_scan(&hm.coarse, &cells, r, self.opts.exact.shortlist);
             let score = best
                 .first()
                 .map_or(0.0, |&(x, y, yaw)| hm.coarse.evaluate(x, y, yaw, r).score);

@@ -26,6 +26,7 @@
 use super::evaluate::{IkEvaluator, SolverScratch};
 use super::mount::{MountSet, MAX_MOUNTS};
 use super::targets::PortTargets;
+use super::yaw_bins::YawBinCache;
 use super::{rz_t_mul, ArmModel, RobotModel};
 use crate::kinematics::{fk_all, ArmScratch};
 use crate::robot::Side;
@@ -97,6 +98,8 @@ pub struct ArmObjective<'a> {
     n_m: usize,
     /// Every mount puts E at the same point (t* = 0): one voxel test per candidate.
     shared_position: bool,
+    /// Orientation bins of `rot` per base yaw.
+    bins: YawBinCache,
 }
 
 impl<'a> ArmObjective<'a> {
@@ -120,6 +123,7 @@ impl<'a> ArmObjective<'a> {
             .mounts
             .iter()
             .all(|m| m.translation.iter().all(|v| v.abs() < 1e-12));
+        let pos_len = pos.len();
         ArmObjective {
             arm,
             port: port.port,
@@ -129,6 +133,7 @@ impl<'a> ArmObjective<'a> {
             rot,
             n_m,
             shared_position,
+            bins: YawBinCache::new(pos_len),
         }
     }
 
@@ -152,6 +157,7 @@ impl<'a> ArmObjective<'a> {
         let inv_o = 1.0 / self.arm.map.grid().orientations() as f64;
         let base = Vector3::new(x, y, r);
         let arm = self.arm;
+        let bins = self.bins.at(yaw);
         let to_base = |p: &Vector3<f64>| {
             let d = p - base;
             Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z)
@@ -176,8 +182,10 @@ impl<'a> ArmObjective<'a> {
                         voxel = arm.compact_voxel(&to_base(&self.pos[first + k]));
                     }
                     let Some(v) = voxel else { continue };
-                    let o = arm.orientation_bin(&rz_t_mul(s, c, &self.rot[first + k]));
-                    if arm.map.compact_count(v, o) > 0 {
+                    let o = bins.get(first + k, || {
+                        arm.orientation_bin(&rz_t_mul(s, c, &self.rot[first + k]))
+                    });
+                    if arm.map.compact_reachable(v, o) {
                         reached |= 1 << k;
                         depth[k] += arm.map.voxel_orientations(v) as f64 * inv_o;
                     }
@@ -316,18 +324,18 @@ fn evaluate_all(
         .collect()
 }
 
-/// The coarse level of the search: `obj` (usually on a subsample of the targets) at every feasible
-/// point of `pts`, the `n` best distinct planar positions (at most two yaws each), best first.
+/// The coarse level of the search: `obj` (usually on a subsample of the targets) at every point of
+/// `cells` (admitted by S_B: [`super::base_grid::BaseGrid::standing_cells`]), the `n` best
+/// distinct planar positions (at most two yaws each), best first.
 pub fn coarse_scan(
     obj: &HumanoidObjective,
-    feasible: &Feasible,
-    pts: &[(f64, f64, f64)],
+    cells: &[(f64, f64, f64)],
     r: f64,
     n: usize,
 ) -> Vec<(f64, f64, f64)> {
-    let mut scored: Vec<Candidate> = evaluate_all(obj, feasible, pts, r)
-        .into_iter()
-        .flatten()
+    let mut scored: Vec<Candidate> = cells
+        .par_iter()
+        .map(|&(x, y, yaw)| obj.evaluate(x, y, yaw, r))
         .filter(|c| c.score > 0.0)
         .collect();
     sort_candidates(&mut scored);

@@ -94,16 +94,8 @@ pub(crate) fn plan_exact(
                 spacing,
             };
             if eo.coarse_targets > 0 {
-                let cells: Vec<(f64, f64, f64)> = (0..s.grid.planar_len())
-                    .map(|m| s.grid.planar_pose(m))
-                    .collect();
-                short.extend(coarse_scan(
-                    &coarse_objs[hi],
-                    &feas,
-                    &cells,
-                    r,
-                    eo.shortlist,
-                ));
+                let cells = s.grid.standing_cells(i);
+                short.extend(coarse_scan(&coarse_objs[hi], &cells, r, eo.shortlist));
             }
             let (c, _) = search(&objs[hi], &feas, &short, r, step, yaw_step, eo);
             per.push(c);

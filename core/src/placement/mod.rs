@@ -43,6 +43,7 @@ pub mod shortfall;
 pub mod targets;
 pub mod vote;
 mod voting;
+mod yaw_bins;
 
 use crate::capmap::{Bin, CapabilityMap, CapmapError};
 use crate::kinematics::{ArmChain, Frame, SelfCollision};
