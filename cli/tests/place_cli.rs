@@ -562,3 +562,112 @@ fn bound_json_contract_and_bad_options() {
         "robot",
     );
 }
+
+/// `place --json` read back by `--warm-from`: the same goal re-plans warm and keeps its ports'
+/// arms; a moved port still re-plans; another robot plans cold; a bad file or a method without a
+/// warm start is refused naming what is wrong.
+#[test]
+fn warm_from_a_previous_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let place = |procedure: &str, robots: &str, extra: &[&str]| -> Value {
+        let mut args = vec![
+            "place",
+            "--procedure",
+            procedure,
+            "--robots",
+            robots,
+            "--quick",
+            "--samples",
+            "40",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        json(&args)
+    };
+    let first = place("inguinal_hernia", "g1,g1", &[]);
+    assert_eq!(first["warm_start"], false);
+    let prev = dir.path().join("prev.json");
+    std::fs::write(&prev, first.to_string()).unwrap();
+    let prev_s = prev.to_str().unwrap();
+    let again = place("inguinal_hernia", "g1,g1", &["--warm-from", prev_s]);
+    assert_eq!(again["status"], "feasible");
+    assert_eq!(again["warm_start"], true);
+    let arms = |v: &Value| -> Vec<(u64, String)> {
+        let mut out: Vec<(u64, String)> = v["humanoids"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|h| h["ports"].as_array().unwrap().clone())
+            .map(|p| {
+                (
+                    p["port"].as_u64().unwrap(),
+                    p["arm"].as_str().unwrap().into(),
+                )
+            })
+            .collect();
+        out.sort();
+        out
+    };
+    assert_eq!(arms(&again), arms(&first));
+    // Port 1 moved by 3 cm along the table.
+    let path = trocar::task::procedure::procedures_dir().join("inguinal_hernia.yaml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let p = Procedure::from_yaml(&text, &path).unwrap();
+    let old = p.ports[0].rcm;
+    let fmt = |v: &nalgebra::Vector3<f64>| format!("[{}, {}, {}]", v.x, v.y, v.z);
+    let needle = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("rcm:"))
+        .unwrap()
+        .to_string();
+    let moved = text.replacen(
+        needle.trim_start().split('#').next().unwrap().trim_end(),
+        &format!(
+            "rcm: {}",
+            fmt(&(old + nalgebra::Vector3::new(0.03, 0.0, 0.0)))
+        ),
+        1,
+    );
+    let moved_path = dir.path().join("moved.yaml");
+    std::fs::write(&moved_path, moved).unwrap();
+    let re = place(
+        moved_path.to_str().unwrap(),
+        "g1,g1",
+        &["--warm-from", prev_s],
+    );
+    assert_eq!(re["status"], "feasible");
+    // Another robot: the warm start does not fit, so the plan is cold.
+    let other = place("inguinal_hernia", "h1_2,h1_2", &["--warm-from", prev_s]);
+    assert_eq!(other["warm_start"], false);
+    // Refusals.
+    let mut broken = first.clone();
+    broken["humanoids"][0]["base"]["yaw"] = Value::Null;
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, broken.to_string()).unwrap();
+    let quick = [
+        "place",
+        "--procedure",
+        "inguinal_hernia",
+        "--robots",
+        "g1,g1",
+        "--quick",
+        "--json",
+        "--warm-from",
+    ];
+    let with = |f: &str, extra: &[&'static str]| -> Vec<String> {
+        let mut a: Vec<String> = quick.iter().map(|s| s.to_string()).collect();
+        a.push(f.to_string());
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let refuse = |a: Vec<String>, needle: &str| {
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        refused(&a, needle);
+    };
+    refuse(with(bad.to_str().unwrap(), &[]), "humanoids[0].base.yaw");
+    refuse(
+        with("/nonexistent/prev.json", &[]),
+        "/nonexistent/prev.json",
+    );
+    refuse(with(prev_s, &["--method", "exact"]), "every-port");
+}

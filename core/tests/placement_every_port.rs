@@ -6,23 +6,13 @@ mod placement_common;
 
 use placement_common::{model, targets};
 use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator, PortReach};
-use trocar::placement::method::{exact_objective, plan, Method, Placement, PlanOptions, Problem};
+use trocar::placement::method::{exact_objective, plan, Method, Placement, Problem};
 use trocar::placement::targets::TaskTargets;
 use trocar::placement::RobotModel;
 use trocar::robot::Side;
 use trocar::task::procedure::{procedures_dir, Procedure};
 
-/// The shared small-map search, a little finer, with a short every-port ranking.
-fn opts(method: Method) -> PlanOptions {
-    let mut o = placement_common::small_opts(method);
-    o.optimization_samples = 60;
-    o.grid.step = 0.08;
-    o.grid.yaw_step_deg = 20.0;
-    o.every_port.ik_targets = 30;
-    o.every_port.table_heights = 2;
-    o.every_port.polish_rounds = 1;
-    o
-}
+use placement_common::every_port_opts as opts;
 
 /// IK-verified reach of every port on an evaluation set independent of the optimization sample.
 fn reach(placement: &Placement, models: &[&RobotModel], eval_set: &TaskTargets) -> Vec<PortReach> {

@@ -243,7 +243,7 @@ fn the_heuristic_moves_its_base_to_the_nearest_admissible_stance() {
         .unwrap()
         .with_body(&g1.robot, &p);
     for x in &h.humanoids {
-        assert!(region.admits_at(&x.base.pose(), h.table_height), "{x:?}");
+        assert!(region.admits_at(&x.base, h.table_height), "{x:?}");
     }
     // The formula's bases stand under the table: both were moved, and say so.
     assert!(h.humanoids.iter().all(|x| x.note.is_some()));

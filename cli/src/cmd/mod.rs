@@ -4,3 +4,4 @@ pub mod kin;
 pub mod place;
 pub mod procedure;
 pub mod reproduce;
+pub mod warm;

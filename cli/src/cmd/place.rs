@@ -53,6 +53,11 @@ pub struct PlaceArgs {
     /// no map) as an audit of the reported reach (at most 10⁵).
     #[arg(long, default_value_t = 0)]
     pub verify: usize,
+    /// Re-plan from a previous `trocar place --json` output of the same robots, procedure and
+    /// table (the every-port method): its stances, mounts and assignment are the start, and a
+    /// cold plan is made when they no longer fit.
+    #[arg(long)]
+    pub warm_from: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }
@@ -333,6 +338,7 @@ pub fn placement_json(
         "table_height": if placement.table_height.is_finite() { json!(placement.table_height) } else { Value::Null },
         "humanoids": humanoids,
         "robots_clear": placement.robots_clear,
+        "warm_start": placement.warm_start,
         "evaluation": {
             "samples": eval.samples,
             "seed": seed,
@@ -356,7 +362,13 @@ pub fn run(a: PlaceArgs) -> Result<()> {
     }
     check_robots(&procedure, names.len())?;
     let method = a.method.as_deref().map(str::parse::<Method>).transpose()?;
-    let opts = plan_options(method, a.quick, a.config.as_ref())?;
+    let mut opts = plan_options(method, a.quick, a.config.as_ref())?;
+    if let Some(path) = &a.warm_from {
+        if opts.method != Method::EveryPort {
+            bail!("--warm-from: only the every-port method re-plans from a previous plan");
+        }
+        opts.warm_start = Some(std::sync::Arc::new(super::warm::read(path)?));
+    }
     let samples = a.samples.unwrap_or(if a.quick { 500 } else { 10_000 });
     if samples == 0 {
         bail!("--samples must be positive");
@@ -471,6 +483,16 @@ pub fn run(a: PlaceArgs) -> Result<()> {
     }
     if let Some(c) = placement.robots_clear {
         println!("robots clear of each other at representative poses: {c}");
+    }
+    if a.warm_from.is_some() {
+        println!(
+            "{}",
+            if placement.warm_start {
+                "re-planned from the previous plan (warm start)"
+            } else {
+                "the previous plan did not fit this goal or fell short: planned from scratch"
+            }
+        );
     }
     println!(
         "IK tolerance {} mm, {}°; plan {:.2} s, evaluation {:.1} s, maps {:.1} s",

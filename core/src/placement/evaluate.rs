@@ -9,7 +9,9 @@
 //! 2. the rest of the budget as random starts, one per candidate in turn (map-reachable candidates
 //!    first, then the others), until the budget is spent;
 //!
-//! candidates farther from the shoulder than the arm's reach bound are never reachable and skipped.
+//! candidates farther from the shoulder than the arm's reach bound are never reachable and skipped;
+//! and a target none of whose candidates lies in a mapped voxel gets the random starts only when
+//! position-only IK reaches one of its positions (`position_screen`; see `evaluate/screen.rs`).
 //! 3. a second pass over the targets that failed, seeded with the solutions the first pass found
 //!    for other targets of the port in the same map bin, then the same voxel (up to
 //!    `neighbour_seeds` per candidate, `neighbour_attempts` starts per target) — neighbours'
@@ -45,8 +47,7 @@ use super::mount::Mount;
 use super::targets::{PortTargets, TaskTargets};
 use super::{ArmModel, RobotModel};
 use crate::cancel::Cancel;
-use crate::kinematics::ik::IkScratch;
-use crate::kinematics::{fk_all, ik, ArmScratch, CollisionScratch, Frame, IkOptions, IkTarget};
+use crate::kinematics::{fk_all, ArmScratch, Frame};
 use crate::robot::Side;
 use crate::task::stance::StanceScene;
 use crate::task::tool::Tool;
@@ -57,8 +58,13 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::Instant;
 
+mod bank;
 pub mod roll;
+mod screen;
+mod solver;
+use bank::{Hit, SeedBank};
 use roll::{predicted_free_roll, Known};
+pub use solver::{IkSolver, LmIk, SolverScratch};
 
 /// Budgets and tolerances of the evaluation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -87,6 +93,10 @@ pub struct EvalOptions {
     pub continuous_roll: bool,
     /// Continuous-roll pass: starts per target still failed.
     pub roll_attempts: usize,
+    /// Position screen: position-only IK starts per candidate position of a target none of whose
+    /// candidates lies in a mapped voxel; when none reaches, the target's random starts are
+    /// skipped (0: no screen).
+    pub position_screen: usize,
     /// Radius of the tool shafts (m): a tool-base candidate whose shaft passes through the robot's
     /// own body (arms excluded) is not reachable. Needs the tools ([`IkEvaluator::with_tools`]).
     pub shaft_radius: f64,
@@ -113,102 +123,11 @@ impl Default for EvalOptions {
             neighbour_passes: 2,
             continuous_roll: true,
             roll_attempts: 8,
+            position_screen: 4,
             shaft_radius: 0.005,
             arm_radius: 0.045,
             cancel: Cancel::default(),
         }
-    }
-}
-
-/// Per-thread buffers of an IK solver.
-pub struct SolverScratch {
-    ik: IkScratch,
-    fk: ArmScratch,
-    cs: CollisionScratch,
-}
-
-impl SolverScratch {
-    pub fn new(arm: &ArmModel) -> SolverScratch {
-        SolverScratch {
-            ik: IkScratch::new(&arm.chain),
-            fk: ArmScratch::new(&arm.chain),
-            cs: CollisionScratch::default(),
-        }
-    }
-}
-
-/// An IK solver for evaluation (REACH-style seam).
-pub trait IkSolver: Sync {
-    /// A self-collision-free configuration of `arm` reaching `base_from_ee`, trying `seeds` first,
-    /// then random starts, `attempts` starts in all; random draws from `seed`.
-    fn solve(
-        &self,
-        arm: &ArmModel,
-        base_from_ee: &Isometry3<f64>,
-        seeds: &[Vec<f64>],
-        attempts: usize,
-        seed: u64,
-        scratch: &mut SolverScratch,
-    ) -> Option<Vec<f64>>;
-}
-
-/// Levenberg–Marquardt IK of [`crate::kinematics::ik`] with the self-collision check as the accept filter.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LmIk {
-    pub opts: IkOptions,
-}
-
-impl LmIk {
-    /// Tolerances and iterations from the evaluation options.
-    pub fn from_eval(o: &EvalOptions) -> LmIk {
-        LmIk {
-            opts: IkOptions {
-                max_solutions: 1,
-                max_attempts: 1,
-                max_iterations: o.max_iterations,
-                position_tolerance: o.position_tolerance,
-                angle_tolerance: o.angle_tolerance_deg.to_radians(),
-                ..IkOptions::default()
-            },
-        }
-    }
-}
-
-impl IkSolver for LmIk {
-    fn solve(
-        &self,
-        arm: &ArmModel,
-        base_from_ee: &Isometry3<f64>,
-        seeds: &[Vec<f64>],
-        attempts: usize,
-        seed: u64,
-        s: &mut SolverScratch,
-    ) -> Option<Vec<f64>> {
-        if attempts == 0 {
-            return None;
-        }
-        let opts = IkOptions {
-            max_attempts: attempts,
-            seed,
-            ..self.opts.clone()
-        };
-        let seed_refs: Vec<&[f64]> = seeds.iter().map(|q| q.as_slice()).collect();
-        let (fk, cs) = (&mut s.fk, &mut s.cs);
-        let chain = &arm.chain;
-        let coll = &arm.collision;
-        let mut accept = |q: &[f64]| {
-            fk_all(chain, fk, q);
-            !coll.check(fk, cs)
-        };
-        let out = ik(
-            chain,
-            &mut s.ik,
-            &IkTarget::Pose(*base_from_ee),
-            &opts,
-            &seed_refs,
-            &mut accept,
-        );
-        out.solutions.into_iter().next().map(|s| s.q)
     }
 }
 
@@ -482,6 +401,24 @@ impl<S: IkSolver> IkEvaluator<S> {
                 }
             }
         }
+        // The position screen: out of the arm's reach, no random starts. Its starts do not count
+        // against the budget, so a target it lets through gets the same starts as without it.
+        let mut screened = 0u64;
+        if o.position_screen > 0 && !cands.is_empty() && cands.iter().all(|c| c.compact.is_none()) {
+            let positions: Vec<Vector3<f64>> =
+                cands.iter().map(|c| c.pose.translation.vector).collect();
+            let (reachable, used) = self.solver.position_reachable(
+                arm,
+                &positions,
+                o.position_screen,
+                seed ^ 0x5c7e_e2ed,
+                scratch,
+            );
+            if !reachable {
+                return (None, predicted, spent + used);
+            }
+            screened = used;
+        }
         // 2. Random starts, one per candidate in turn.
         let mut round = 0u64;
         while spent < budget && !cands.is_empty() {
@@ -494,96 +431,12 @@ impl<S: IkSolver> IkEvaluator<S> {
                     ^ (ci as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15)
                     ^ (round + 1).wrapping_mul(0xbf58_476d_1ce4_e5b9);
                 if let Some(q) = self.solver.solve(arm, &c.pose, &[], 1, s, scratch) {
-                    return (Some(q), predicted, spent);
+                    return (Some(q), predicted, spent + screened);
                 }
             }
             round += 1;
         }
-        (None, predicted, spent)
-    }
-}
-
-/// A solved target: the map bin and voxel of the candidate it reached, and the configuration.
-type Hit = Option<(Option<crate::capmap::Bin>, Option<usize>, Vec<f64>)>;
-
-/// Solutions of the first pass by the map bin and voxel of the candidate they reached.
-#[derive(Default)]
-struct SeedBank {
-    by_bin: std::collections::HashMap<crate::capmap::Bin, Vec<Vec<f64>>>,
-    by_voxel: std::collections::HashMap<usize, Vec<Vec<f64>>>,
-}
-
-const BANK_PER_KEY: usize = 4;
-
-impl SeedBank {
-    fn add(&mut self, bin: Option<crate::capmap::Bin>, voxel: Option<usize>, q: &[f64]) {
-        if let Some(b) = bin {
-            let v = self.by_bin.entry(b).or_default();
-            if v.len() < BANK_PER_KEY {
-                v.push(q.to_vec());
-            }
-        }
-        if let Some(c) = voxel {
-            let v = self.by_voxel.entry(c).or_default();
-            if v.len() < BANK_PER_KEY {
-                v.push(q.to_vec());
-            }
-        }
-    }
-}
-
-impl<S: IkSolver> IkEvaluator<S> {
-    /// Second pass for a failed target: seeds from the bank.
-    #[allow(clippy::too_many_arguments)]
-    fn retry_target(
-        &self,
-        arm: &ArmModel,
-        base_from_world: &Isometry3<f64>,
-        t0_from_ee: &Isometry3<f64>,
-        shift: f64,
-        world_from_t0: &[Isometry3<f64>],
-        bank: &SeedBank,
-        seed: u64,
-        scratch: &mut SolverScratch,
-    ) -> (Hit, u64) {
-        let o = &self.opts;
-        let mut cands = candidates(arm, base_from_world, t0_from_ee, shift, world_from_t0);
-        cands.sort_by_key(|c| (std::cmp::Reverse(c.count), c.compact.is_none()));
-        let budget = o.neighbour_attempts as u64;
-        let mut spent = 0u64;
-        for (ci, c) in cands.iter().enumerate() {
-            if spent >= budget {
-                break;
-            }
-            let mut seeds: Vec<Vec<f64>> = Vec::new();
-            let from_bin = c.bin.and_then(|b| bank.by_bin.get(&b));
-            let from_voxel = c.compact.and_then(|v| bank.by_voxel.get(&v));
-            for q in from_bin
-                .into_iter()
-                .flatten()
-                .chain(from_voxel.into_iter().flatten())
-            {
-                if seeds.len() >= o.neighbour_seeds {
-                    break;
-                }
-                if !seeds.contains(q) {
-                    seeds.push(q.clone());
-                }
-            }
-            seeds.truncate((budget - spent) as usize);
-            if seeds.is_empty() {
-                continue;
-            }
-            spent += seeds.len() as u64;
-            let s = seed ^ 0x2bd5 ^ (ci as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-            if let Some(q) = self
-                .solver
-                .solve(arm, &c.pose, &seeds, seeds.len(), s, scratch)
-            {
-                return (Some((c.bin, c.compact, q)), spent);
-            }
-        }
-        (None, spent)
+        (None, predicted, spent + screened)
     }
 }
 

@@ -40,6 +40,9 @@ use crate::task::procedure::Assignment;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+mod warm;
+pub use warm::{WarmHumanoid, WarmStart, WARM_SLACK};
+
 /// Settings of the every-port search.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -135,12 +138,93 @@ struct Humanoid<'a> {
 }
 
 struct Search<'a> {
+    procedure: &'a crate::task::procedure::Procedure,
     setups: &'a [Setup<'a>],
     humanoids: Vec<Humanoid<'a>>,
     eval: IkEvaluator<super::evaluate::LmIk>,
     targets: &'a TaskTargets,
     opts: &'a PlanOptions,
     spacing: f64,
+}
+
+impl<'a> Search<'a> {
+    /// The search over `setups` (one per humanoid of `problem`).
+    fn new(problem: &Problem<'a>, setups: &'a [Setup<'a>], opts: &'a PlanOptions) -> Self {
+        let p = problem.procedure;
+        let eo = &opts.every_port;
+        let coarse_n = opts.exact.coarse_targets.max(1);
+        let truncated = |s: &Setup, n: usize| {
+            s.ports.map(|port| {
+                port.map(|port| PortTargets {
+                    targets: port.targets[..n.min(port.targets.len())].to_vec(),
+                    ..port.clone()
+                })
+            })
+        };
+        let h0 = problem.targets.h0;
+        let humanoids: Vec<Humanoid> = setups
+            .iter()
+            .map(|s| {
+                let cp = truncated(s, coarse_n);
+                let mp = truncated(s, eo.map_targets.max(1));
+                Humanoid {
+                    setup: s,
+                    objective: objective_on(
+                        s,
+                        [mp[0].as_ref(), mp[1].as_ref()],
+                        h0,
+                        eo.worst_weight,
+                    ),
+                    coarse: objective_on(s, [cp[0].as_ref(), cp[1].as_ref()], h0, eo.worst_weight),
+                    ik_ports: truncated(s, eo.ik_targets),
+                }
+            })
+            .collect();
+        let eval = IkEvaluator::new(
+            EvalOptions {
+                samples: eo.ik_targets,
+                attempts: eo.ik_attempts,
+                cancel: opts.cancel.clone(),
+                ..EvalOptions::default()
+            },
+            0x1c_5eed,
+        )
+        .with_tools(p.tools.clone());
+        Search {
+            procedure: p,
+            setups,
+            humanoids,
+            eval,
+            targets: problem.targets,
+            opts,
+            spacing: p.room.robot_spacing,
+        }
+    }
+
+    /// The placement of a chosen combination at `table_height`.
+    fn placement(&self, combo: &[Scored], table_height: f64, t: Instant) -> Placement {
+        let h0 = self.targets.h0;
+        let humanoids = self
+            .setups
+            .iter()
+            .zip(combo)
+            .enumerate()
+            .map(|(hi, (s, sc))| {
+                let worst = key(sc.reach.iter().flatten().copied()).0;
+                placed_candidate(hi, s, &sc.cand, table_height, h0, worst)
+            })
+            .collect();
+        Placement {
+            method: Method::EveryPort,
+            procedure: self.procedure.name.clone(),
+            status: Status::Feasible,
+            table_height,
+            humanoids,
+            robots_clear: Some(true),
+            seconds: t.elapsed().as_secs_f64(),
+            warm_start: false,
+        }
+    }
 }
 
 impl Search<'_> {
@@ -258,6 +342,19 @@ impl Search<'_> {
             .find(|combo| self.clear(combo, h))
     }
 
+    /// `best` replaced by the best clear combination of `per` at table height `h` when that is
+    /// better.
+    fn keep_best(&self, best: &mut Option<(f64, Vec<Scored>)>, per: &[Vec<Scored>], h: f64) {
+        if let Some(combo) = self.best_combo(per, h) {
+            if best
+                .as_ref()
+                .is_none_or(|b| better(combo_key(&combo), combo_key(&b.1)))
+            {
+                *best = Some((h, combo));
+            }
+        }
+    }
+
     /// Bodies spaced and arms apart.
     fn clear(&self, combo: &[Scored], h: f64) -> bool {
         let n = combo.len();
@@ -370,59 +467,7 @@ fn plan_assigned_scored(
     let setups = setups(problem, opts)?;
     trace("every-port setups", &t);
     let eo = &opts.every_port;
-    let coarse_n = opts.exact.coarse_targets.max(1);
-    let truncated = |s: &Setup, n: usize| {
-        s.ports.map(|port| {
-            port.map(|port| PortTargets {
-                targets: port.targets[..n.min(port.targets.len())].to_vec(),
-                ..port.clone()
-            })
-        })
-    };
-    let coarse_ports: Vec<[Option<PortTargets>; 2]> =
-        setups.iter().map(|s| truncated(s, coarse_n)).collect();
-    let map_ports: Vec<[Option<PortTargets>; 2]> = setups
-        .iter()
-        .map(|s| truncated(s, eo.map_targets.max(1)))
-        .collect();
-    let humanoids: Vec<Humanoid> = setups
-        .iter()
-        .zip(coarse_ports.iter().zip(&map_ports))
-        .map(|(s, (cp, mp))| Humanoid {
-            setup: s,
-            objective: objective_on(
-                s,
-                [mp[0].as_ref(), mp[1].as_ref()],
-                problem.targets.h0,
-                eo.worst_weight,
-            ),
-            coarse: objective_on(
-                s,
-                [cp[0].as_ref(), cp[1].as_ref()],
-                problem.targets.h0,
-                eo.worst_weight,
-            ),
-            ik_ports: truncated(s, eo.ik_targets),
-        })
-        .collect();
-    let eval = IkEvaluator::new(
-        EvalOptions {
-            samples: eo.ik_targets,
-            attempts: eo.ik_attempts,
-            cancel: opts.cancel.clone(),
-            ..EvalOptions::default()
-        },
-        0x1c_5eed,
-    )
-    .with_tools(p.tools.clone());
-    let search = Search {
-        setups: &setups,
-        humanoids,
-        eval,
-        targets: problem.targets,
-        opts,
-        spacing: p.room.robot_spacing,
-    };
+    let search = Search::new(problem, &setups, opts);
     let mut best: Option<(f64, Vec<Scored>)> = None;
     let ts = Instant::now();
     let heights = ranked_heights(&search, eo.table_heights);
@@ -440,14 +485,7 @@ fn plan_assigned_scored(
         if per.iter().any(|c| c.is_empty()) {
             continue;
         }
-        if let Some(combo) = search.best_combo(&per, h) {
-            if best
-                .as_ref()
-                .is_none_or(|b| better(combo_key(&combo), combo_key(&b.1)))
-            {
-                best = Some((h, combo));
-            }
-        }
+        search.keep_best(&mut best, &per, h);
     }
     let Some((table_height, mut combo)) = best else {
         let reason = "no table height has a base for every humanoid that keeps the spacing and the arms apart";
@@ -462,25 +500,7 @@ fn plan_assigned_scored(
     }
     trace("every-port polish", &ts);
     let score = combo_key(&combo);
-    let h0 = problem.targets.h0;
-    let humanoids = setups
-        .iter()
-        .zip(&combo)
-        .enumerate()
-        .map(|(hi, (s, sc))| {
-            let worst = key(sc.reach.iter().flatten().copied()).0;
-            placed_candidate(hi, s, &sc.cand, table_height, h0, worst)
-        })
-        .collect();
-    let placement = Placement {
-        method: Method::EveryPort,
-        procedure: p.name.clone(),
-        status: Status::Feasible,
-        table_height,
-        humanoids,
-        robots_clear: Some(true),
-        seconds: t.elapsed().as_secs_f64(),
-    };
+    let placement = search.placement(&combo, table_height, t);
     Ok((placement, score))
 }
 
@@ -497,6 +517,18 @@ pub(crate) fn plan_every_port(
         .windows(2)
         .all(|w| w[0].name() == w[1].name());
     let assignments = p.assignments(problem.robots.len(), same_robot)?;
+    if let Some(w) = &opts.warm_start {
+        let names: Vec<&str> = problem.robots.iter().map(|r| r.name()).collect();
+        if let Some(a) = w.assignment(&names, &assignments) {
+            let procedure = p.with_assignment(&a)?;
+            let targets = problem.targets.reassigned(&a);
+            let sub = Problem::new(&procedure, problem.robots.clone(), &targets)?;
+            if let Some(out) = warm::plan_warm(&sub, opts, w, t)? {
+                return Ok(out);
+            }
+        }
+        trace("warm start did not fit or fell short: planning cold", &t);
+    }
     if let [only] = assignments.as_slice() {
         // One way to fill the open slots (or none open): plan it, with the ports on their arms.
         let procedure = p.with_assignment(only)?;

@@ -179,6 +179,7 @@ pub(crate) fn plan_exact(
         humanoids,
         robots_clear: Some(true),
         seconds: t.elapsed().as_secs_f64(),
+        warm_start: false,
     })
 }
 

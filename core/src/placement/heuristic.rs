@@ -160,7 +160,7 @@ pub(crate) fn plan_heuristic(
         humanoids.push(HumanoidPlacement {
             humanoid: i,
             robot: s.model.name().to_string(),
-            base: base.into(),
+            base,
             mounts,
             ports: port_list(s),
             score: None,
@@ -176,6 +176,7 @@ pub(crate) fn plan_heuristic(
         humanoids,
         robots_clear: None,
         seconds: t.elapsed().as_secs_f64(),
+        warm_start: false,
     })
 }
 

@@ -35,7 +35,6 @@ use crate::cancel::Cancel;
 use crate::robot::Side;
 use crate::task::base_region::{BasePose, StanceRule};
 use crate::task::procedure::Procedure;
-use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -136,6 +135,10 @@ pub struct PlanOptions {
     /// far (infeasible when none); not part of the YAML.
     #[serde(skip)]
     pub cancel: Cancel,
+    /// A previous plan of the same robots, procedure and table to start from (the every-port
+    /// method; see [`super::every_port::WarmStart`]); not part of the YAML.
+    #[serde(skip)]
+    pub warm_start: Option<std::sync::Arc<super::every_port::WarmStart>>,
 }
 
 impl Default for PlanOptions {
@@ -154,6 +157,7 @@ impl Default for PlanOptions {
             vote_pool: 0,
             stance: StanceRule::default(),
             cancel: Cancel::default(),
+            warm_start: None,
         }
     }
 }
@@ -231,48 +235,12 @@ pub fn check_robots(procedure: &Procedure, robots: usize) -> Result<(), Placemen
     Ok(())
 }
 
-/// A base pose on the wire.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Base {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-    /// rad
-    pub yaw: f64,
-}
-
-impl From<BasePose> for Base {
-    fn from(b: BasePose) -> Base {
-        Base {
-            x: b.x,
-            y: b.y,
-            z: b.z,
-            yaw: b.yaw,
-        }
-    }
-}
-
-impl Base {
-    pub fn pose(&self) -> BasePose {
-        BasePose {
-            x: self.x,
-            y: self.y,
-            z: self.z,
-            yaw: self.yaw,
-        }
-    }
-
-    pub fn world_from_base(&self) -> Isometry3<f64> {
-        self.pose().world_from_base()
-    }
-}
-
 /// One humanoid's result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct HumanoidPlacement {
     pub humanoid: usize,
     pub robot: String,
-    pub base: Base,
+    pub base: BasePose,
     /// Mount of the left and the right arm (the default mount for an arm without a port).
     pub mounts: [Mount; 2],
     /// (port id, arm).
@@ -310,6 +278,8 @@ pub struct Placement {
     /// Robot–robot arm/tool overlap at the representative configurations (None: not checked).
     pub robots_clear: Option<bool>,
     pub seconds: f64,
+    /// Planned from a previous plan ([`PlanOptions::warm_start`]) rather than from scratch.
+    pub warm_start: bool,
 }
 
 impl Placement {

@@ -380,7 +380,7 @@ pub fn floor_figure(
         .zip(&setups)
         .map(|(hp, s)| {
             let fp = s.model.robot.config.footprint;
-            let rect = hp.base.pose().footprint_rect(&fp);
+            let rect = hp.base.footprint_rect(&fp);
             let m = |i: usize| {
                 let d = hp.mounts[i].rpy_deg();
                 format!("({:.0},{:.0})", d[1], d[2])

@@ -60,8 +60,18 @@ pub(crate) fn setups<'a>(
     problem: &Problem<'a>,
     opts: &PlanOptions,
 ) -> Result<Vec<Setup<'a>>, PlacementError> {
+    setups_in(problem, opts, None)
+}
+
+/// [`setups`] with each humanoid's base grid over `windows[h]` instead of the floor its arms can
+/// reach from (a warm start searches near its previous bases); the check that S_B is not empty is
+/// then left out.
+pub(crate) fn setups_in<'a>(
+    problem: &Problem<'a>,
+    opts: &PlanOptions,
+    windows: Option<&[Rect2]>,
+) -> Result<Vec<Setup<'a>>, PlacementError> {
     let p = problem.procedure;
-    let h0 = problem.targets.h0;
     let mut out = Vec::new();
     for (h, model) in problem.robots.iter().enumerate() {
         if opts.cancel.is_set() {
@@ -69,25 +79,19 @@ pub(crate) fn setups<'a>(
         }
         let cfg = &model.robot.config;
         let region = match opts.stance {
-            StanceRule::Body => BaseRegion::for_robot(p, h0, cfg)?.with_body(&model.robot, p),
-            StanceRule::Footprint => BaseRegion::for_robot(p, h0, cfg)?,
+            StanceRule::Body => {
+                BaseRegion::for_robot(p, problem.targets.h0, cfg)?.with_body(&model.robot, p)
+            }
+            StanceRule::Footprint => BaseRegion::for_robot(p, problem.targets.h0, cfg)?,
         };
-        // S_B itself must not be empty (bad input): some cell of the room admits some yaw.
-        let yaws: Vec<f64> = (0..8)
-            .map(|k| k as f64 * std::f64::consts::FRAC_PI_4)
-            .collect();
-        if region.grid(opts.grid.step.max(0.05), &yaws)?.is_empty() {
-            return Err(PlacementError::EmptyRegion {
-                procedure: p.name.clone(),
-                robot: model.name().to_string(),
-                reason: format!(
-                    "no footprint {:.2} × {:.2} m fits in the room x {:?}, y {:?} at {:.2} m from the table",
-                    cfg.footprint.length, cfg.footprint.width, p.room.x, p.room.y, p.room.table_clearance
-                ),
-            });
-        }
         let ports = [problem.port(h, Side::Left), problem.port(h, Side::Right)];
-        let win = window(model, &ports, opts.grid.step).unwrap_or(region.room);
+        let win = match windows {
+            Some(w) => w[h],
+            None => {
+                not_empty(&region, p, model, opts)?;
+                window(model, &ports, opts.grid.step).unwrap_or(region.room)
+            }
+        };
         let grid = BaseGrid::for_robot(&region, win, p, cfg, &opts.grid)?;
         let t = cfg.tool_mount.translation;
         let mounts = match opts.method {
@@ -104,6 +108,30 @@ pub(crate) fn setups<'a>(
         });
     }
     Ok(out)
+}
+
+/// S_B itself must not be empty (bad input): some cell of the room admits some yaw.
+fn not_empty(
+    region: &BaseRegion,
+    p: &Procedure,
+    model: &RobotModel,
+    opts: &PlanOptions,
+) -> Result<(), PlacementError> {
+    let yaws: Vec<f64> = (0..8)
+        .map(|k| k as f64 * std::f64::consts::FRAC_PI_4)
+        .collect();
+    if !region.grid(opts.grid.step.max(0.05), &yaws)?.is_empty() {
+        return Ok(());
+    }
+    let cfg = &model.robot.config;
+    Err(PlacementError::EmptyRegion {
+        procedure: p.name.clone(),
+        robot: model.name().to_string(),
+        reason: format!(
+            "no footprint {:.2} × {:.2} m fits in the room x {:?}, y {:?} at {:.2} m from the table",
+            cfg.footprint.length, cfg.footprint.width, p.room.x, p.room.y, p.room.table_clearance
+        ),
+    })
 }
 
 /// H^L and H^R of one humanoid (None for an arm without a port).
@@ -198,6 +226,7 @@ pub(crate) fn infeasible(
         humanoids: Vec::new(),
         robots_clear: None,
         seconds: t.elapsed().as_secs_f64(),
+        warm_start: false,
     }
 }
 
@@ -218,14 +247,7 @@ pub(crate) fn clear_at(setups: &[Setup], out: &Placement, h0: f64, opts: &ExactO
     let caps: Vec<_> = setups
         .iter()
         .zip(&out.humanoids)
-        .map(|(s, h)| {
-            humanoid_capsules(
-                &placed(s, h.base.pose(), &h.mounts),
-                h0,
-                out.table_height,
-                opts,
-            )
-        })
+        .map(|(s, h)| humanoid_capsules(&placed(s, h.base, &h.mounts), h0, out.table_height, opts))
         .collect();
     robots_clear(&caps)
 }
@@ -319,7 +341,7 @@ pub(crate) fn placed_candidate(
     HumanoidPlacement {
         humanoid: hi,
         robot: s.model.name().to_string(),
-        base: base.into(),
+        base,
         mounts,
         ports: port_list(s),
         score: Some(score),

@@ -41,7 +41,7 @@ pub(crate) fn plan_votes(
             HumanoidPlacement {
                 humanoid: i,
                 robot: s.model.name().to_string(),
-                base: base.into(),
+                base,
                 mounts,
                 ports: port_list(s),
                 score: Some(cb.score as f64),
@@ -58,5 +58,6 @@ pub(crate) fn plan_votes(
         humanoids,
         robots_clear: None,
         seconds: t.elapsed().as_secs_f64(),
+        warm_start: false,
     })
 }

@@ -400,10 +400,15 @@ impl StanceScene {
             return false;
         };
         let table_from_base = world_from_table.inverse() * world_from_base;
-        body.parts.iter().all(|part| {
-            self.solids.iter().all(|solid| {
-                scene_distance(part, &table_from_base, solid, margin).is_none_or(|d| d >= margin)
-            })
+        let c = (table_from_base * Point3::from(body.centre)).coords;
+        self.solids.iter().all(|solid| {
+            // The whole body's bounding sphere first: far from the solid, no part can touch it.
+            let outside = (solid.lo - c).sup(&(c - solid.hi)).sup(&Vector3::zeros());
+            outside.norm() - body.radius >= margin
+                || body.parts.iter().all(|part| {
+                    scene_distance(part, &table_from_base, solid, margin)
+                        .is_none_or(|d| d >= margin)
+                })
         })
     }
 }

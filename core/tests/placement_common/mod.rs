@@ -64,3 +64,15 @@ pub fn small_opts(method: Method) -> PlanOptions {
     o.exact.min_yaw_step_deg = 2.0;
     o
 }
+
+/// [`small_opts`] a little finer, with a short every-port ranking (the every-port tests).
+pub fn every_port_opts(method: Method) -> PlanOptions {
+    let mut o = small_opts(method);
+    o.optimization_samples = 60;
+    o.grid.step = 0.08;
+    o.grid.yaw_step_deg = 20.0;
+    o.every_port.ik_targets = 30;
+    o.every_port.table_heights = 2;
+    o.every_port.polish_rounds = 1;
+    o
+}
