@@ -37,6 +37,9 @@ enum Command {
     Place(cmd::place::PlaceArgs),
     /// Position-only bound of the worst port's reach over every admissible stance (no maps).
     Bound(cmd::bound::BoundArgs),
+    /// The product's timings on this machine: cold and warm plans, port evaluation, IK, map build
+    /// and query.
+    Bench(cmd::bench::BenchArgs),
     /// Regenerate the reference's Table II on our models; writes report/.
     Reproduce(cmd::reproduce::ReproduceArgs),
 }
@@ -58,6 +61,7 @@ fn main() {
         Command::Procedure(c) => cmd::procedure::run(c),
         Command::Place(a) => cmd::place::run(a),
         Command::Bound(a) => cmd::bound::run(a),
+        Command::Bench(a) => cmd::bench::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
     };
     if let Err(e) = result {

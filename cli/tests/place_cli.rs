@@ -671,3 +671,42 @@ fn warm_from_a_previous_plan() {
     );
     refuse(with(prev_s, &["--method", "exact"]), "every-port");
 }
+
+/// `trocar bench --json`: every timing row is there, positive, with the core count.
+#[test]
+fn bench_reports_every_timing() {
+    let v = json(&[
+        "bench",
+        "--robot",
+        "g1",
+        "--quick",
+        "--samples",
+        "30",
+        "--build-samples",
+        "20000",
+        "--json",
+    ]);
+    assert!(v["cores"].as_u64().unwrap() >= 1);
+    let rows = v["rows"].as_array().unwrap();
+    let find = |what: &str| -> f64 {
+        let r = rows
+            .iter()
+            .find(|r| r["what"].as_str().unwrap().starts_with(what))
+            .unwrap_or_else(|| panic!("no row '{what}' in {rows:?}"));
+        r["value"].as_f64().unwrap()
+    };
+    for what in [
+        "cold every-port plan",
+        "warm re-plan",
+        "cold plan of the moved goal",
+        "IK evaluation, slowest port",
+        "IK starts per second in the evaluation",
+        "IK solve of a reachable pose",
+        "map build",
+        "map query",
+    ] {
+        let x = find(what);
+        assert!(x.is_finite() && x > 0.0, "{what}: {x}");
+    }
+    refused(&["bench", "--port-move", "nan"], "--port-move");
+}

@@ -703,7 +703,7 @@ fn bench_cmd(a: BenchArgs) -> Result<()> {
 }
 
 /// Mean time of one `lookup` (ns) over `n` random poses near the arm's workspace.
-fn time_queries(map: &CapabilityMap, robot: &Robot, side: Side, n: u64) -> f64 {
+pub(crate) fn time_queries(map: &CapabilityMap, robot: &Robot, side: Side, n: u64) -> f64 {
     use rand::{Rng, SeedableRng};
     let arm = robot.arm(side);
     let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);

@@ -1,3 +1,4 @@
+pub mod bench;
 pub mod bound;
 pub mod capmap;
 pub mod kin;
