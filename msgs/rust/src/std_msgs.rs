@@ -1,4 +1,5 @@
-//! `std_msgs`: [`Header`] and [`ColorRGBA`].
+//! `std_msgs`: [`Header`], [`ColorRGBA`] and [`StringMsg`] (`std_msgs/String`, the type of
+//! `robot_description`).
 
 use crate::builtin_interfaces::Time;
 
@@ -36,5 +37,13 @@ ros_message! {
 impl ColorRGBA {
     pub const fn new(r: f32, g: f32, b: f32, a: f32) -> Self {
         ColorRGBA { r, g, b, a }
+    }
+}
+
+ros_message! {
+    "std_msgs/msg/String";
+    /// One string (named `StringMsg` here so that it does not shadow Rust's `String`).
+    pub struct StringMsg {
+        pub data: String,
     }
 }

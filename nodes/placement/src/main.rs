@@ -25,8 +25,10 @@
 //! targets used (`PortTargets` per port), the feedback, the result, the placements and the transforms.
 
 mod config;
+mod description;
 mod goal;
 mod outputs;
+mod scene;
 mod stop;
 mod worker;
 
@@ -40,7 +42,10 @@ use trocar_msgs::{
     geometry_msgs::{PoseStamped, TransformStamped},
     msg::HumanoidPlacement,
     qos,
+    sensor_msgs::JointState,
+    std_msgs::StringMsg,
     tf2_msgs::TFMessage,
+    visualization_msgs::MarkerArray,
     NodeExt,
 };
 use trocar_node::action::{goal_label, ActionEvent, ActionHost};
@@ -66,10 +71,35 @@ struct Running {
     ended: bool,
 }
 
+/// The latched topics of one humanoid.
+struct HumanoidTopics {
+    placement: ros2_client::Publisher<HumanoidPlacement>,
+    base_pose: ros2_client::Publisher<PoseStamped>,
+    description: ros2_client::Publisher<StringMsg>,
+    joint_states: ros2_client::Publisher<JointState>,
+}
+
+impl HumanoidTopics {
+    fn new(ros: &mut RosNode, topics: &Topics, h: &str) -> Result<HumanoidTopics, BoxError> {
+        let latched = qos::latched(1);
+        let placements = ros.name(&format!("{}/{h}", topics.placements))?;
+        let base_pose = ros.name(&format!("{h}/base_pose"))?;
+        let description = ros.name(&format!("{h}/robot_description"))?;
+        let joint_states = ros.name(&format!("{h}/joint_states"))?;
+        let node = &mut ros.node;
+        Ok(HumanoidTopics {
+            placement: node.ros_publisher(&placements, &latched)?,
+            base_pose: node.ros_publisher(&base_pose, &latched)?,
+            description: node.ros_publisher(&description, &latched)?,
+            joint_states: node.ros_publisher(&joint_states, &latched)?,
+        })
+    }
+}
+
 /// The latched outputs of every plan so far.
 struct Latched {
-    placements: BTreeMap<String, ros2_client::Publisher<HumanoidPlacement>>,
-    base_poses: BTreeMap<String, ros2_client::Publisher<PoseStamped>>,
+    humanoids: BTreeMap<String, HumanoidTopics>,
+    scene: ros2_client::Publisher<MarkerArray>,
     tf_pub: ros2_client::Publisher<TFMessage>,
     /// Every frame placed so far, by child frame (a plan replaces its humanoids' frames, the table
     /// and all ports).
@@ -79,9 +109,10 @@ struct Latched {
 impl Latched {
     fn new(ros: &mut RosNode) -> Result<Latched, BoxError> {
         let name = ros.name("/tf_static")?;
+        let scene = ros.name("~/scene")?;
         Ok(Latched {
-            placements: BTreeMap::new(),
-            base_poses: BTreeMap::new(),
+            humanoids: BTreeMap::new(),
+            scene: ros.node.ros_publisher(&scene, &qos::latched(1))?,
             tf_pub: ros
                 .node
                 .ros_publisher::<TFMessage>(&name, &qos::latched(1))?,
@@ -96,26 +127,44 @@ impl Latched {
         o: outputs::Outputs,
     ) -> Result<(), BoxError> {
         let log = ros.log.clone();
-        for p in &o.placements {
-            if !self.placements.contains_key(&p.name) {
-                let name = ros.name(&format!("{}/{}", topics.placements, p.name))?;
-                let publisher = ros
-                    .node
-                    .ros_publisher::<HumanoidPlacement>(&name, &qos::latched(1))?;
-                self.placements.insert(p.name.clone(), publisher);
-                let name = ros.name(&format!("{}/base_pose", p.name))?;
-                let publisher = ros
-                    .node
-                    .ros_publisher::<PoseStamped>(&name, &qos::latched(1))?;
-                self.base_poses.insert(p.name.clone(), publisher);
+        let warn = |what: &str, r: Result<(), String>| {
+            if let Err(e) = r {
+                log.warn(format!("{what} publish failed: {e}"));
             }
-            if let Err(e) = self.placements[&p.name].publish(p.clone()) {
-                log.warn(format!("placement publish failed: {e:?}"));
+        };
+        for (p, view) in o.placements.iter().zip(o.views) {
+            if !self.humanoids.contains_key(&p.name) {
+                let t = HumanoidTopics::new(ros, topics, &p.name)?;
+                self.humanoids.insert(p.name.clone(), t);
             }
-            if let Err(e) = self.base_poses[&p.name].publish(p.base.clone()) {
-                log.warn(format!("base pose publish failed: {e:?}"));
-            }
+            let t = &self.humanoids[&p.name];
+            warn(
+                "placement",
+                t.placement.publish(p.clone()).map_err(|e| format!("{e:?}")),
+            );
+            warn(
+                "base pose",
+                t.base_pose
+                    .publish(p.base.clone())
+                    .map_err(|e| format!("{e:?}")),
+            );
+            warn(
+                "robot_description",
+                t.description
+                    .publish(view.description)
+                    .map_err(|e| format!("{e:?}")),
+            );
+            warn(
+                "joint_states",
+                t.joint_states
+                    .publish(view.joint_states)
+                    .map_err(|e| format!("{e:?}")),
+            );
         }
+        warn(
+            "scene",
+            self.scene.publish(o.scene).map_err(|e| format!("{e:?}")),
+        );
         self.tf_frames
             .retain(|k, _| k != "table" && !k.starts_with("port_"));
         for t in o.tf.transforms {

@@ -6,11 +6,16 @@
 //!        └─ <h>/pelvis ─── <h>/<side>_ee ─── <h>/<side>_tool_base
 //! ```
 //!
+//! Per humanoid also its URDF and planned joint states ([`description`](crate::description)), and
+//! the scene markers ([`scene`](crate::scene)).
+//!
 //! `<h>/<side>_ee` is the arm's end effector at a representative IK solution for its port
 //! ([`trocar::placement::exact::port_solution`]), or at the nominal configuration when the arm holds
 //! no port or no target of it is solved (`PortReach.ik_solution` says which).
 
+use crate::description::{joint_states, robot_description};
 use crate::goal::humanoid_name;
+use crate::scene::{scene, Shaft};
 use nalgebra::{Isometry3, Point3, Vector3};
 use trocar::kinematics::{fk, ArmScratch};
 use trocar::placement::evaluate::PortReach as Reach;
@@ -24,8 +29,10 @@ use trocar_msgs::{
     builtin_interfaces::Time,
     geometry_msgs::{PoseStamped, TransformStamped},
     msg::{HumanoidPlacement, PortReach},
-    std_msgs::Header,
+    sensor_msgs::JointState,
+    std_msgs::{Header, StringMsg},
     tf2_msgs::TFMessage,
+    visualization_msgs::MarkerArray,
 };
 use trocar_node::convert::{point_from_vector, pose_from_iso, transform_from_iso};
 
@@ -35,6 +42,17 @@ pub(crate) struct Outputs {
     /// `world_from_table` at the planned height.
     pub(crate) table: PoseStamped,
     pub(crate) tf: TFMessage,
+    /// Per humanoid, in the order of `placements`.
+    pub(crate) views: Vec<RobotView>,
+    pub(crate) scene: MarkerArray,
+}
+
+/// A humanoid for robot_state_publisher and RViz.
+pub(crate) struct RobotView {
+    /// `<h>/robot_description`: the prefixed URDF.
+    pub(crate) description: StringMsg,
+    /// `<h>/joint_states`: the posture of `HumanoidPlacement.left_joints` / `right_joints`.
+    pub(crate) joint_states: JointState,
 }
 
 /// What the messages are built from.
@@ -164,6 +182,36 @@ impl Plan<'_> {
         }
     }
 
+    /// The URDF and joint states of a placed humanoid, and the shafts of its arms at IK solutions.
+    fn view(
+        &self,
+        msg: &HumanoidPlacement,
+        model: &RobotModel,
+        stamp: Time,
+    ) -> (RobotView, Vec<Shaft>) {
+        let robot = &model.robot;
+        let arms = [msg.left_joints.as_slice(), msg.right_joints.as_slice()];
+        let view = RobotView {
+            description: StringMsg {
+                data: robot_description(robot, &msg.name),
+            },
+            joint_states: joint_states(robot, &msg.name, arms, stamp),
+        };
+        let shafts = msg
+            .ports
+            .iter()
+            .filter(|p| p.ik_solution)
+            .filter_map(|p| {
+                let tool = self.eval.port(p.port as usize)?.tool.as_str();
+                Some(Shaft {
+                    tool_base_frame: format!("{}/{}_tool_base", msg.name, p.arm),
+                    length: self.procedure.tools.get(tool)?.shaft_length,
+                })
+            })
+            .collect();
+        (view, shafts)
+    }
+
     /// The messages of the plan (see the module docs).
     pub(crate) fn outputs(&self) -> Result<Outputs, String> {
         let stamp = Time::now();
@@ -178,20 +226,28 @@ impl Plan<'_> {
         let table_from_world = world_from_table.inverse();
         let mut ids: Vec<usize> = self.eval.ports.iter().map(|p| p.port).collect();
         ids.sort_unstable();
-        for id in ids {
+        for &id in &ids {
             let Some(rcm) = self.rcm(id) else { continue };
             let p = table_from_world * Point3::from(rcm);
             let t = Isometry3::translation(p.x, p.y, p.z);
             tf.transforms
                 .push(transform(stamp, "table", format!("port_{id}"), &t));
         }
-        let placements = self
+        let placements: Vec<HumanoidPlacement> = self
             .placement
             .humanoids
             .iter()
             .map(|hp| self.humanoid(hp, self.robots[hp.humanoid], stamp, &mut tf))
             .collect();
+        let (views, shafts): (Vec<RobotView>, Vec<Vec<Shaft>>) = placements
+            .iter()
+            .zip(&self.placement.humanoids)
+            .map(|(msg, hp)| self.view(msg, self.robots[hp.humanoid], stamp))
+            .unzip();
+        let shafts: Vec<Shaft> = shafts.into_iter().flatten().collect();
         Ok(Outputs {
+            scene: scene(self.procedure, &ids, &shafts, stamp),
+            views,
             placements,
             table: PoseStamped {
                 header: Header::new(stamp, "world"),
