@@ -1,6 +1,8 @@
 # One humanoid's placement in the operating room, as planned. Every frame named here is on /tf_static
 # (world -> <name>/pelvis -> <name>/<side>_ee -> <name>/<side>_tool_base), so composing
-# base * left_ee * left_mount gives world_from_tool_base of the left arm.
+# base * left_ee * left_mount gives world_from_tool_base of the left arm. For RViz the placement node
+# also latches <name>/robot_description (the robot's URDF, links and joints prefixed <name>/) and
+# <name>/joint_states (left_joints, right_joints and the locked joints, by prefixed joint name).
 
 string name                                   # instance name of this humanoid in the plan: <robot>_<index>
 string robot                                  # robot model name, as in robots/<name>/robot.yaml

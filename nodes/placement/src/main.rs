@@ -20,8 +20,9 @@
 //! clients (`result_timeout_s`); a client that disappears mid-goal costs nothing.
 //!
 //! Every successful plan is latched on `~/placements/<humanoid>` (`trocar_msgs/HumanoidPlacement`),
-//! `<humanoid>/base_pose` (`geometry_msgs/PoseStamped` in `world`) and `/tf_static` (the tree of
-//! [`outputs`]). Every run is recorded as a rosbag2 bag (MCAP) under `bag_dir`: the goal, the
+//! `<humanoid>/base_pose` (`geometry_msgs/PoseStamped` in `world`), `/tf_static` (the tree of
+//! [`outputs`]), and for RViz `<humanoid>/robot_description` and `<humanoid>/joint_states`
+//! ([`description`]) and `~/scene` ([`scene`]). Every run is recorded as a rosbag2 bag (MCAP) under `bag_dir`: the goal, the
 //! targets used (`PortTargets` per port), the feedback, the result, the placements and the transforms.
 
 mod config;
