@@ -8,7 +8,8 @@
 #     --params FILE      an extra params file, after config/ros/trocar.yaml (repeatable), e.g.
 #                        config/ros/small_maps.yaml for small, fast maps
 #     --ns NAMESPACE     run the nodes in this namespace (-r __ns:=NAMESPACE)
-#     --bin-dir DIR      where the node binaries are (default $TROCAR_BIN_DIR, else target/release,
+#     --bin-dir DIR      where the node binaries are (default $TROCAR_BIN_DIR; else, installed as
+#                        <prefix>/share/trocar/launch_scripts/, <prefix>/lib/trocar; else target/release,
 #                        else target/debug); build them with: cargo build --release -p trocar-capmap-server
 #                        -p trocar-port-planner -p trocar-placement-node
 #     --only NODES       comma-separated subset of capmap_server,port_planner,placement
@@ -32,12 +33,13 @@ while [ $# -gt 0 ]; do
     --bin-dir) bin_dir=$2; shift 2 ;;
     --only) only=$2; shift 2 ;;
     --) shift; extra=("$@"); break ;;
-    -h|--help) sed -n '2,19p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,20p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "trocar_suite.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
 done
 if [ -z "$bin_dir" ]; then
-  if [ -x "$REPO/target/release/placement" ]; then bin_dir=$REPO/target/release; else bin_dir=$REPO/target/debug; fi
+  if [ -x "$REPO/../../lib/trocar/placement" ]; then bin_dir=$(cd "$REPO/../../lib/trocar" && pwd)
+  elif [ -x "$REPO/target/release/placement" ]; then bin_dir=$REPO/target/release; else bin_dir=$REPO/target/debug; fi
 fi
 for f in "${params[@]}"; do
   [ -f "$f" ] || { echo "trocar_suite.sh: params file '$f' not found" >&2; exit 2; }

@@ -3,6 +3,7 @@
 
 pub mod cancel;
 pub mod capmap;
+pub mod data_dir;
 pub mod geometry;
 pub mod kinematics;
 mod linalg;

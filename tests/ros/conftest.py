@@ -39,6 +39,11 @@ os.environ["ROS_DOMAIN_ID"] = str(DOMAIN_ID)
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 os.environ.setdefault("ROS_DISTRO", "jazzy")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+if os.environ.get("TROCAR_INSTALL_PREFIX"):
+    # An installed suite must find its data in PREFIX/share/trocar by itself: nothing may point it
+    # at the source tree (core/src/data_dir.rs reads these variables; CARGO marks a run by cargo).
+    for var in ("TROCAR_ROBOTS_DIR", "TROCAR_CONFIG_DIR", "CARGO", "CARGO_MANIFEST_DIR"):
+        os.environ.pop(var, None)
 
 
 def pytest_report_header(config):
@@ -75,6 +80,9 @@ def suite(ros_node, tmp_path_factory):
     for n in NODES:
         if not node_binary(n).exists():
             pytest.fail(f"{node_binary(n)} is missing: run tests/ros/run.sh (it builds the nodes)")
+        if os.environ.get("TROCAR_INSTALL_PREFIX"):
+            tags = [d for d in node_binary(n).resolve().parents if (d / "CACHEDIR.TAG").exists()]
+            assert not tags, f"{node_binary(n)} runs from the cargo target dir {tags[0]}, not an install"
     from rcl_interfaces.msg import Log
 
     node, executor = ros_node

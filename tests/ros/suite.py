@@ -1,6 +1,11 @@
 """The trocar node suite as a test fixture: launched with launch_scripts/trocar_suite.sh (small maps,
 quick placement search, caches and bags in a temporary directory), stopped with SIGINT and checked to
-exit cleanly. Also the rclpy helpers the suite tests share."""
+exit cleanly. Also the rclpy helpers the suite tests share.
+
+With TROCAR_INSTALL_PREFIX set (tests/ros/run.sh --installed PREFIX) the suite is the colcon install
+at PREFIX: binaries from PREFIX/lib/trocar, the launch script and parameter files from
+PREFIX/share/trocar, and no TROCAR_ROBOTS_DIR / TROCAR_CONFIG_DIR, so the binaries must find their
+data in the install."""
 
 from __future__ import annotations
 
@@ -15,8 +20,24 @@ from rosutil import REPO, spin_until, target_dir
 ALL_NODES = ("capmap_server", "port_planner", "placement")
 
 
+def install_prefix() -> Path | None:
+    p = os.environ.get("TROCAR_INSTALL_PREFIX")
+    return Path(p) if p else None
+
+
+def bin_dir() -> Path:
+    prefix = install_prefix()
+    return prefix / "lib" / "trocar" if prefix else target_dir() / "release"
+
+
+def data_root() -> Path:
+    """Where config/ and launch_scripts/ are: the repository, or PREFIX/share/trocar."""
+    prefix = install_prefix()
+    return prefix / "share" / "trocar" if prefix else REPO
+
+
 def node_binary(name: str) -> Path:
-    return target_dir() / "release" / name
+    return bin_dir() / name
 
 
 # Every node runs: a missing binary fails the suite fixture (tests/ros/run.sh builds them all).
@@ -34,7 +55,7 @@ placement:
   ros__parameters:
     cache_dir: {tmp / "cache_placement"}
     bag_dir: {tmp / "bags"}
-    plan: {{ options_file: {REPO / "config" / "ros" / "plan_quick.yaml"} }}
+    plan: {{ options_file: {data_root() / "config" / "ros" / "plan_quick.yaml"} }}
     feedback_wait_s: 2.0
 """
     )
@@ -48,10 +69,12 @@ class Suite:
         self.tmp = tmp
         self.log_path = tmp / "suite.log"
         self._log = open(self.log_path, "w")
-        argv = [
-            str(REPO / "launch_scripts" / "trocar_suite.sh"),
-            "--bin-dir", str(target_dir() / "release"),
-            "--params", str(REPO / "config" / "ros" / "small_maps.yaml"),
+        root = data_root()
+        argv = [str(root / "launch_scripts" / "trocar_suite.sh")]
+        if install_prefix() is None:  # installed, the script finds PREFIX/lib/trocar itself
+            argv += ["--bin-dir", str(bin_dir())]
+        argv += [
+            "--params", str(root / "config" / "ros" / "small_maps.yaml"),
             "--params", str(write_params(tmp)),
             "--only", ",".join(NODES),
         ]

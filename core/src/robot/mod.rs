@@ -65,6 +65,9 @@ impl std::fmt::Display for Side {
 pub enum RobotError {
     #[error("unknown robot '{name}' (known: {known})")]
     UnknownRobot { name: String, known: String },
+    /// The robots directory was not found.
+    #[error(transparent)]
+    DataDir(#[from] crate::data_dir::DataDirError),
     #[error("unknown arm '{0}' (expected left or right)")]
     UnknownArm(String),
     #[error("cannot read {path}: {source}")]

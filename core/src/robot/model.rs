@@ -257,7 +257,8 @@ fn check_joint_values(
 
 /// Find `robots/<name>/robot.yaml` or accept a path to a robot.yaml (or a directory holding one).
 ///
-/// The robots directory is `$TROCAR_ROBOTS_DIR`, else the project's `robots/` directory.
+/// The robots directory is `$TROCAR_ROBOTS_DIR`, else the installed or source `robots/` directory
+/// ([`crate::data_dir`]).
 pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
     let p = Path::new(name_or_path);
     if p.is_file() {
@@ -266,7 +267,7 @@ pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
     if p.is_dir() && p.join("robot.yaml").is_file() {
         return Ok(p.join("robot.yaml"));
     }
-    let dir = robots_dir();
+    let dir = robots_dir()?;
     let candidate = dir.join(name_or_path).join("robot.yaml");
     if !name_or_path.contains('/') && candidate.is_file() {
         return Ok(candidate);
@@ -290,11 +291,9 @@ pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
     })
 }
 
-/// The robots directory (see [`resolve_robot`]).
-pub(crate) fn robots_dir() -> PathBuf {
-    std::env::var_os(ROBOTS_DIR_ENV)
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots"))
+/// The robots directory (see [`resolve_robot`] and [`crate::data_dir`]).
+pub(crate) fn robots_dir() -> Result<PathBuf, RobotError> {
+    Ok(crate::data_dir::locate(crate::data_dir::DataDir::Robots)?)
 }
 
 /// Resolve `package://pkg/rel` (searching ancestors of the URDF's directory for `pkg`), `file://`,

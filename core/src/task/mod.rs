@@ -52,11 +52,9 @@ use std::path::{Path, PathBuf};
 /// Environment variable naming the configuration directory (holding `tools/` and `procedures/`).
 pub const CONFIG_DIR_ENV: &str = "TROCAR_CONFIG_DIR";
 
-/// `$TROCAR_CONFIG_DIR`, else the project's `config/` directory.
-pub(crate) fn config_dir() -> PathBuf {
-    std::env::var_os(CONFIG_DIR_ENV)
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../config"))
+/// `$TROCAR_CONFIG_DIR`, else the installed or source `config/` directory ([`crate::data_dir`]).
+pub(crate) fn config_dir() -> Result<PathBuf, TaskError> {
+    Ok(crate::data_dir::locate(crate::data_dir::DataDir::Config)?)
 }
 
 /// Everything that can be wrong with tools, procedures and task parameters. File errors name the file
@@ -86,6 +84,9 @@ pub enum TaskError {
     UnknownTool { name: String, known: String },
     #[error("unknown procedure '{name}' (known: {known})")]
     UnknownProcedure { name: String, known: String },
+    /// The configuration directory was not found.
+    #[error(transparent)]
+    DataDir(#[from] crate::data_dir::DataDirError),
     #[error("procedure '{procedure}' has no port {id} (ports: {known})")]
     UnknownPort {
         procedure: String,

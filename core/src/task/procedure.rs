@@ -492,9 +492,10 @@ fn check_ids_and_assignment(ports: &[Port]) -> Result<(), TaskError> {
     Ok(())
 }
 
-/// The procedures directory: `<config>/procedures`.
+/// The procedures directory: `<config>/procedures` (where it is expected when no config directory
+/// is found: see [`crate::data_dir::located_or_expected`]).
 pub fn procedures_dir() -> PathBuf {
-    config_dir().join("procedures")
+    crate::data_dir::located_or_expected(crate::data_dir::DataDir::Config).join("procedures")
 }
 
 /// File stems of the `*.yaml` files of a directory, sorted (empty when unreadable).
@@ -514,7 +515,9 @@ pub(crate) fn yaml_stems(dir: &Path) -> Vec<String> {
 
 /// The procedure names: YAML files in [`procedures_dir`].
 pub fn list_procedures() -> Vec<String> {
-    yaml_stems(&procedures_dir())
+    config_dir()
+        .map(|d| yaml_stems(&d.join("procedures")))
+        .unwrap_or_default()
 }
 
 /// An existing file path, else `<config>/procedures/<name>.yaml`.
@@ -523,9 +526,10 @@ pub fn resolve_procedure(name_or_path: &str) -> Result<PathBuf, TaskError> {
     if p.is_file() {
         return Ok(p.to_path_buf());
     }
+    let dir = config_dir()?.join("procedures");
     if !name_or_path.contains('/') {
         for ext in ["yaml", "yml"] {
-            let candidate = procedures_dir().join(format!("{name_or_path}.{ext}"));
+            let candidate = dir.join(format!("{name_or_path}.{ext}"));
             if candidate.is_file() {
                 return Ok(candidate);
             }
@@ -535,7 +539,7 @@ pub fn resolve_procedure(name_or_path: &str) -> Result<PathBuf, TaskError> {
     Err(TaskError::UnknownProcedure {
         name: name_or_path.to_string(),
         known: if known.is_empty() {
-            format!("none in {}", procedures_dir().display())
+            format!("none in {}", dir.display())
         } else {
             known.join(", ")
         },

@@ -193,14 +193,17 @@ impl Tool {
     }
 }
 
-/// The tools directory: `<config>/tools`.
+/// The tools directory: `<config>/tools` (where it is expected when no config directory is found:
+/// see [`crate::data_dir::located_or_expected`]).
 pub fn tools_dir() -> PathBuf {
-    config_dir().join("tools")
+    crate::data_dir::located_or_expected(crate::data_dir::DataDir::Config).join("tools")
 }
 
 /// Names of the tools in [`tools_dir`] (file stems of `*.yaml`), sorted.
 pub fn list_tools() -> Vec<String> {
-    super::procedure::yaml_stems(&tools_dir())
+    config_dir()
+        .map(|d| super::procedure::yaml_stems(&d.join("tools")))
+        .unwrap_or_default()
 }
 
 /// Find a tool file: an existing path (relative paths are tried against `relative_to` first, then the
@@ -218,7 +221,9 @@ pub fn resolve_tool(name_or_path: &str, relative_to: Option<&Path>) -> Result<Pa
             return Ok(p.to_path_buf());
         }
     } else {
-        let candidate = tools_dir().join(format!("{name_or_path}.yaml"));
+        let candidate = config_dir()?
+            .join("tools")
+            .join(format!("{name_or_path}.yaml"));
         if candidate.is_file() {
             return Ok(candidate);
         }
@@ -227,7 +232,7 @@ pub fn resolve_tool(name_or_path: &str, relative_to: Option<&Path>) -> Result<Pa
     Err(TaskError::UnknownTool {
         name: name_or_path.to_string(),
         known: if known.is_empty() {
-            format!("none in {}", tools_dir().display())
+            format!("none in {}", config_dir()?.join("tools").display())
         } else {
             known.join(", ")
         },

@@ -299,6 +299,8 @@ mod tests {
                 !xml.contains("<capsule") && !xml.contains("<mesh"),
                 "{name}"
             );
+            // Well below the size where Fast DDS's default socket buffers drop messages.
+            assert!(xml.len() < 100_000, "{name}: {} bytes", xml.len());
             let r = parse_urdf(&xml).unwrap();
             assert!(
                 r.links.iter().all(|l| l.name.starts_with("g1_0/")),
