@@ -180,13 +180,18 @@ pub(crate) fn robot_description(robot: &Robot, prefix: &str) -> String {
     let urdf = &robot.tree.robot;
     let mut out = String::with_capacity(64 * 1024);
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
-    let _ = writeln!(
-        out,
-        "<!-- trocar: robot '{}' placed as '{}', written from robots/{}/ by the placement node -->",
-        escape(robot.name()),
-        escape(prefix),
-        escape(robot.name())
+    let source = robot
+        .config
+        .urdf
+        .file_name()
+        .unwrap_or_default()
+        .to_string_lossy();
+    let comment = format!(
+        "trocar: robot '{}' placed as '{prefix}', written from {source} by the placement node",
+        robot.name()
     );
+    // `--` may not stand inside an XML comment.
+    let _ = writeln!(out, "<!-- {} -->", escape(&comment).replace("--", "- -"));
     let _ = writeln!(out, "<robot name=\"{}\">", escape(prefix));
     let _ = writeln!(
         out,
