@@ -231,6 +231,7 @@ fn plan_result(goal: &PlanPlacementGoal) -> PlanPlacementResult {
         message: format!("{} via {} seed {}", goal.procedure, goal.method, goal.seed),
         placements,
         elapsed_s: 0.125,
+        warm_start: false,
         ..Default::default()
     }
 }

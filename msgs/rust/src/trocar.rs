@@ -232,6 +232,8 @@ pub mod action {
             /// `world_from_table` at the planned height and tilt.
             pub table: PoseStamped,
             pub elapsed_s: f64,
+            /// Planned from the node's previous plan of the same procedure and robots.
+            pub warm_start: bool,
         }
         consts {
             /// Planned.

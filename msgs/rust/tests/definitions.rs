@@ -648,6 +648,7 @@ fn populated_messages_roundtrip() {
             ..Default::default()
         }],
         elapsed_s: 1.5,
+        warm_start: false,
         ..Default::default()
     });
     roundtrip(&tf2_msgs::TFMessage {

@@ -328,6 +328,7 @@ fn run() -> Result<(), BoxError> {
         models: BTreeMap::new(),
         tx,
         context: ros.context.clone(),
+        last_plan: None,
     };
     let worker_thread = spawn_worker(worker, job_rx)?;
     let mut server = Server {

@@ -15,7 +15,8 @@ use trocar::cancel::Cancel;
 use trocar::capmap::cache::load_or_build;
 use trocar::capmap::BuildEvent;
 use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator, PortReach};
-use trocar::placement::method::{plan, Placement, Problem, Status};
+use trocar::placement::every_port::WarmStart;
+use trocar::placement::method::{plan, Method, Placement, Problem, Status};
 use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets, OPTIMIZATION_SALT};
 use trocar::placement::RobotModel;
 use trocar::robot::{resolve_robot, Robot, Side};
@@ -61,6 +62,8 @@ pub(crate) struct Worker {
     pub(crate) models: BTreeMap<String, Arc<RobotModel>>,
     pub(crate) tx: mpsc::Sender<FromWorker>,
     pub(crate) context: ros2_client::Context,
+    /// The last successful every-port plan: (procedure, robots) and its warm start.
+    pub(crate) last_plan: Option<(String, Vec<String>, Arc<WarmStart>)>,
 }
 
 /// A progress reporter for one run: feedback to the host, recorded in the bag.
@@ -231,6 +234,16 @@ fn summary(c: &Checked, placement: &Placement, reach: &[PortReach], elapsed: f64
 }
 
 impl Worker {
+    /// The warm start of a goal: the last successful every-port plan, when this goal asks for the
+    /// same procedure and robots with the every-port method (its ports may differ).
+    fn warm_start_for(&self, checked: &Checked, g: &PlanPlacementGoal) -> Option<Arc<WarmStart>> {
+        let (procedure, robots, warm) = self.last_plan.as_ref()?;
+        (checked.method == Method::EveryPort
+            && *procedure == checked.procedure.name
+            && *robots == g.robots)
+            .then(|| warm.clone())
+    }
+
     /// Feedback is volatile: give the client's feedback reader a moment to be matched.
     fn wait_for_feedback_reader(&self, cancel: &Cancel) {
         let deadline = Instant::now() + self.cfg.feedback_wait;
@@ -271,6 +284,7 @@ impl Worker {
         pr.report("sampling", 0.2, None)?;
         let mut opts = self.cfg.plan.clone();
         (opts.method, opts.cancel) = (checked.method, job.cancel.clone());
+        opts.warm_start = self.warm_start_for(&checked, g);
         let (opt, eval) = targets(g, &checked, opts.optimization_samples)?;
         self.record_inputs(bag, &eval);
         pr.report("optimising", 0.3, None)?;
@@ -324,6 +338,16 @@ impl Worker {
         let elapsed = t_lib.elapsed().as_secs_f64();
         let mut r = result(R::SUCCESS, summary(&checked, &placement, &reach, elapsed));
         (r.placements, r.table, r.elapsed_s) = (out.placements.clone(), out.table.clone(), elapsed);
+        r.warm_start = placement.warm_start;
+        if checked.method == Method::EveryPort {
+            self.last_plan = WarmStart::from_placement(&placement).map(|w| {
+                (
+                    checked.procedure.name.clone(),
+                    g.robots.clone(),
+                    Arc::new(w),
+                )
+            });
+        }
         Ok((r, out))
     }
 
