@@ -208,7 +208,10 @@ fn continuous_roll_reaches_targets_the_fixed_rolls_miss() {
     let arm = m.arm(Side::Left);
     let tool = Tool::load_named("wristed").unwrap();
     let t0_from_ee = Mount::identity(m.robot.config.tool_mount.translation).t0_from_ee();
-    let lm = LmIk { opts: tight() };
+    let lm = LmIk {
+        opts: tight(),
+        self_motion_steps: 0,
+    };
     let mut scratch = SolverScratch::new(arm);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(20);
     let (mut tried, mut discrete, mut continuous, mut only_continuous) = (0, 0, 0, 0);

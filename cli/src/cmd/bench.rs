@@ -10,7 +10,7 @@ use crate::util::{at_most, print_json};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use nalgebra::Vector3;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use serde_json::{json, Value};
 use std::sync::Arc;
 use std::time::Instant;
@@ -181,12 +181,7 @@ fn ik_rows(model: &RobotModel) -> Vec<Row> {
     let n = 2000;
     let poses: Vec<_> = (0..n)
         .map(|_| {
-            let q: Vec<f64> = chain
-                .lower
-                .iter()
-                .zip(&chain.upper)
-                .map(|(&lo, &hi)| rng.random_range(lo..=hi))
-                .collect();
+            let q = chain.random_configuration(&mut rng);
             fk_all(chain, &mut fk, &q).to_iso()
         })
         .collect();

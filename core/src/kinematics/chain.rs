@@ -272,6 +272,15 @@ impl ArmChain {
         self.segs.len()
     }
 
+    /// A configuration drawn uniformly within the joint limits.
+    pub fn random_configuration(&self, rng: &mut impl rand::Rng) -> Vec<f64> {
+        self.lower
+            .iter()
+            .zip(&self.upper)
+            .map(|(&lo, &hi)| rng.random_range(lo..=hi))
+            .collect()
+    }
+
     /// Whether `q` is within the joint limits (with a tolerance).
     pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
         q.iter()

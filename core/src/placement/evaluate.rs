@@ -93,6 +93,10 @@ pub struct EvalOptions {
     pub continuous_roll: bool,
     /// Continuous-roll pass: starts per target still failed.
     pub roll_attempts: usize,
+    /// From the first converged but self-colliding solution of a solve that found no free one,
+    /// steps along the arm's self-motion (a redundant arm's null direction; ±1, ±2, … × 0.25 rad),
+    /// each re-converged by LM and checked again (0: none).
+    pub self_motion_steps: usize,
     /// Position screen: position-only IK starts per candidate position of a target none of whose
     /// candidates lies in a mapped voxel; when none reaches, the target's random starts are
     /// skipped (0: no screen).
@@ -124,6 +128,7 @@ impl Default for EvalOptions {
             continuous_roll: true,
             roll_attempts: 8,
             position_screen: 4,
+            self_motion_steps: 8,
             shaft_radius: 0.005,
             arm_radius: 0.045,
             cancel: Cancel::default(),

@@ -56,6 +56,8 @@ pub trait IkSolver: Sync {
 #[derive(Debug, Clone, PartialEq)]
 pub struct LmIk {
     pub opts: IkOptions,
+    /// Steps along the self-motion from a converged but colliding solution (0: none).
+    pub self_motion_steps: usize,
 }
 
 impl LmIk {
@@ -70,7 +72,67 @@ impl LmIk {
                 angle_tolerance: o.angle_tolerance_deg.to_radians(),
                 ..IkOptions::default()
             },
+            self_motion_steps: o.self_motion_steps,
         }
+    }
+}
+
+/// Joint-space step of the self-motion walk (rad along the unit null direction).
+const SELF_MOTION_STEP: f64 = 0.25;
+
+impl LmIk {
+    /// From a converged but colliding solution `q` (the first the starts found), steps along the arm's self-motion (the
+    /// Jacobian's null direction) re-converged by LM, until one clears the self-collision check.
+    fn self_motion_walk(
+        &self,
+        arm: &ArmModel,
+        base_from_ee: &Isometry3<f64>,
+        q: &[f64],
+        seed: u64,
+        s: &mut SolverScratch,
+    ) -> Option<Vec<f64>> {
+        let chain = &arm.chain;
+        let n = chain.dof();
+        if n <= 6 || self.self_motion_steps == 0 {
+            return None;
+        }
+        fk_all(chain, &mut s.fk, q);
+        let mut jac = nalgebra::Matrix6xX::zeros(n);
+        crate::kinematics::jacobian(chain, &s.fk, &mut jac);
+        let jtj = jac.transpose() * &jac;
+        let eig = nalgebra::SymmetricEigen::new(jtj);
+        let k = eig.eigenvalues.imin();
+        let v = eig.eigenvectors.column(k).into_owned();
+        let opts = IkOptions {
+            max_attempts: 1,
+            seed,
+            ..self.opts.clone()
+        };
+        let coll = &arm.collision;
+        for k in 0..self.self_motion_steps {
+            // ±0.25, ±0.5, ... rad along the unit null direction.
+            let step = SELF_MOTION_STEP * (k / 2 + 1) as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
+            let q0: Vec<f64> = (0..n)
+                .map(|i| (q[i] + step * v[i]).clamp(chain.lower[i], chain.upper[i]))
+                .collect();
+            let (fk, cs) = (&mut s.fk, &mut s.cs);
+            let mut accept = |q: &[f64]| {
+                fk_all(chain, fk, q);
+                !coll.check(fk, cs)
+            };
+            let out = ik(
+                chain,
+                &mut s.ik,
+                &IkTarget::Pose(*base_from_ee),
+                &opts,
+                &[q0.as_slice()],
+                &mut accept,
+            );
+            if let Some(sol) = out.solutions.into_iter().next() {
+                return Some(sol.q);
+            }
+        }
+        None
     }
 }
 
@@ -96,9 +158,14 @@ impl IkSolver for LmIk {
         let (fk, cs) = (&mut s.fk, &mut s.cs);
         let chain = &arm.chain;
         let coll = &arm.collision;
+        let mut colliding: Option<Vec<f64>> = None;
         let mut accept = |q: &[f64]| {
             fk_all(chain, fk, q);
-            !coll.check(fk, cs)
+            let free = !coll.check(fk, cs);
+            if !free && colliding.is_none() {
+                colliding = Some(q.to_vec());
+            }
+            free
         };
         let out = ik(
             chain,
@@ -108,7 +175,11 @@ impl IkSolver for LmIk {
             &seed_refs,
             &mut accept,
         );
-        out.solutions.into_iter().next().map(|s| s.q)
+        if let Some(q) = out.solutions.into_iter().next().map(|s| s.q) {
+            return Some(q);
+        }
+        let q = colliding?;
+        self.self_motion_walk(arm, base_from_ee, &q, seed, s)
     }
 
     fn position_reachable(
