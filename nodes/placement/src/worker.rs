@@ -294,7 +294,7 @@ impl Worker {
         let placement = match plan(&problem, &opts) {
             Ok(p) => p,
             Err(_) if job.cancel.is_set() => return Err(Stop::Canceled(None)),
-            Err(e) => return Err(Stop::bad(e.to_string())),
+            Err(e) => return Err(Stop::of_plan(e)),
         };
         let base = Plan {
             placement: &placement,
