@@ -7,9 +7,9 @@ cargo test --workspace --release --all-targets
 cargo test --workspace --release --doc
 if [ -x tests/ros/run.sh ] && [ "${TROCAR_SKIP_ROS:-0}" != 1 ]; then
   tests/ros/run.sh
-  # The colcon install (ros/trocar; cargo reuses target/, so it costs seconds): the suite launched
-  # from PREFIX/share/trocar, finding its robots and config there, planning and publishing.
+  # The colcon install (ros/trocar; cargo reuses target/, so it costs seconds): every ROS test again,
+  # against the nodes installed under PREFIX/lib/trocar, finding their robots and config in
+  # PREFIX/share/trocar.
   prefix=$(tests/ros/colcon_install.sh --packages-select trocar)
-  tests/ros/run.sh --installed "$prefix" test_suite.py::test_graph_lists_nodes_topics_services_and_action \
-    test_placement.py::test_plan_placement_feedback_and_result test_rviz.py
+  tests/ros/run.sh --installed "$prefix"
 fi
