@@ -21,7 +21,7 @@ fn json(cache: &Path, args: &[&str]) -> Value {
 
 /// Exit code 2 with a single-line message containing `needle`.
 fn refused(cache: &Path, args: &[&str], needle: &str) {
-    common::refused_in_one_line(&trocar(cache, args), args, needle)
+    common::refused_in_one_line(&trocar(cache, args), args, needle);
 }
 
 const GRID: [&str; 6] = ["--voxel", "0.1", "--directions", "12", "--rolls", "4"];

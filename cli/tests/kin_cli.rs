@@ -18,7 +18,7 @@ fn json(args: &[&str]) -> Value {
 
 /// Exit code 2 with a single-line message containing `needle`.
 fn refused(args: &[&str], needle: &str) {
-    common::refused_in_one_line(&trocar(args), args, needle)
+    common::refused_in_one_line(&trocar(args), args, needle);
 }
 
 #[test]
@@ -83,7 +83,7 @@ fn fk_then_ik_round_trip_through_the_cli() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|x| x.to_string())
+            .map(std::string::ToString::to_string)
             .collect();
         let w = json(&[
             "fk",

@@ -655,9 +655,9 @@ fn warm_from_a_previous_plan() {
         "--warm-from",
     ];
     let with = |f: &str, extra: &[&'static str]| -> Vec<String> {
-        let mut a: Vec<String> = quick.iter().map(|s| s.to_string()).collect();
+        let mut a: Vec<String> = quick.iter().map(std::string::ToString::to_string).collect();
         a.push(f.to_string());
-        a.extend(extra.iter().map(|s| s.to_string()));
+        a.extend(extra.iter().map(std::string::ToString::to_string));
         a
     };
     let refuse = |a: Vec<String>, needle: &str| {

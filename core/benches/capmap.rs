@@ -86,7 +86,7 @@ fn benches(c: &mut Criterion) {
                     t += Duration::from_secs_f64(r.sampling_seconds);
                 }
                 t
-            })
+            });
         });
         let (map, _) = build(&robot, Side::Left, &opts(samples), &|_| {}).unwrap();
         let poses = random_poses(&robot, 4096);
@@ -96,7 +96,7 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 i = (i + 1) & 4095;
                 black_box(map.lookup(black_box(&poses[i])).count)
-            })
+            });
         });
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("bench.capmap");
@@ -111,7 +111,7 @@ fn benches(c: &mut Criterion) {
             b.iter(|| {
                 let m: CapabilityMap = file::load_expecting(&path, &want).unwrap();
                 black_box(m.reachable_bin_count())
-            })
+            });
         });
         g.finish();
     }

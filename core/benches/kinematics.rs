@@ -180,20 +180,20 @@ fn bench(cr: &mut Criterion) {
             b.iter(|| {
                 i = (i + 1) & 1023;
                 black_box(fk_ee(arm, black_box(&qs[i])))
-            })
+            });
         });
         g.bench_function("trocar_all_frames", |b| {
             b.iter(|| {
                 i = (i + 1) & 1023;
                 black_box(fk_all(arm, &mut s, black_box(&qs[i])))
-            })
+            });
         });
         g.bench_function("k", |b| {
             b.iter(|| {
                 i = (i + 1) & 1023;
                 kc.set_joint_positions_unchecked(black_box(&qs[i]));
                 black_box(kc.end_transform())
-            })
+            });
         });
         g.finish();
         let targets: Vec<Isometry3<f64>> =
@@ -212,7 +212,7 @@ fn bench(cr: &mut Criterion) {
                     &[],
                     &mut |_| true,
                 ))
-            })
+            });
         });
         g.finish();
     }

@@ -332,7 +332,7 @@ fn arms_of_more_than_max_dof_joints_are_refused_at_load() {
         RobotError::TooManyJoints {
             arm, count, max, ..
         } => {
-            assert_eq!((arm, count, max), (Side::Left, n, MAX_DOF))
+            assert_eq!((arm, count, max), (Side::Left, n, MAX_DOF));
         }
         e => panic!("{e}"),
     }

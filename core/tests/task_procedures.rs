@@ -477,7 +477,8 @@ fn no_numeric_edit_panics_and_nan_is_always_refused() {
                 continue;
             }
             for replacement in [".nan", "-1", "0", "1e9"] {
-                let mut edited: Vec<String> = lines.iter().map(|s| s.to_string()).collect();
+                let mut edited: Vec<String> =
+                    lines.iter().map(std::string::ToString::to_string).collect();
                 edited[li] = format!("{}{}{}", &code[..i], replacement, &line[j..]);
                 let text = edited.join("\n");
                 let result =

@@ -69,7 +69,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let mut rows = plan_rows(&a, &procedure, &model)?;
     rows.extend(ik_rows(&model));
     rows.extend(map_rows(&a, &model)?);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     if a.json {
         let v: Vec<Value> = rows
             .iter()

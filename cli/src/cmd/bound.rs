@@ -63,7 +63,7 @@ pub fn run(a: BoundArgs) -> Result<()> {
         .iter()
         .map(|n| load_robot(n))
         .collect::<Result<Vec<_>>>()?;
-    let refs: Vec<&trocar::robot::Robot> = robots.iter().map(|r| r.as_ref()).collect();
+    let refs: Vec<&trocar::robot::Robot> = robots.iter().map(std::convert::AsRef::as_ref).collect();
     let (_, targets) = sample_targets(&procedure, a.samples, 1, a.seed)?;
     let bounds = position_bound(&procedure, &refs, &targets, &opts)?;
     let seconds = t.elapsed().as_secs_f64();

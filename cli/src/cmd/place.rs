@@ -187,13 +187,13 @@ pub fn load_models(
             .with_context(|| format!("capability map of robot '{name}'"))?;
         match outcome {
             CacheOutcome::Loaded(p) => {
-                pb.finish_with_message(format!("map {name}: loaded {}", p.display()))
+                pb.finish_with_message(format!("map {name}: loaded {}", p.display()));
             }
             CacheOutcome::Built { path, refused } => {
                 if let Some(e) = refused {
                     eprintln!("trocar: refused the cached map ({e}); rebuilt it");
                 }
-                pb.finish_with_message(format!("map {name}: built {}", path.display()))
+                pb.finish_with_message(format!("map {name}: built {}", path.display()));
             }
         }
         let model = RobotModel::new(robot, Arc::new(map))?;
@@ -386,7 +386,7 @@ pub fn run(a: PlaceArgs) -> Result<()> {
     let pb = bar(eval.ports.len() as u64, "IK-verified reach (ports)");
     let t_eval = Instant::now();
     let reach = evaluate(&placement, &robots, &procedure, &eval, &eo, a.seed, &|| {
-        pb.inc(1)
+        pb.inc(1);
     });
     pb.finish_and_clear();
     let mut fresh: BTreeMap<usize, f64> = BTreeMap::new();

@@ -166,7 +166,7 @@ fn tool_json(tool: &Tool) -> Value {
                 "roll_to_tip": w.roll_to_tip,
                 "lower": w.lower,
                 "upper": w.upper,
-            })
+            });
         }
     }
     v

@@ -141,7 +141,7 @@ pub fn choose_at(
 ) -> Option<Choice> {
     let tops: Vec<Vec<(u64, usize, BasePose)>> =
         humanoids.iter().map(|x| top(x, i, h, top_k)).collect();
-    if tops.iter().any(|t| t.is_empty()) {
+    if tops.iter().any(std::vec::Vec::is_empty) {
         return None;
     }
     let clear = |a: (usize, &BasePose), b: (usize, &BasePose)| {

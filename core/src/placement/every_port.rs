@@ -482,7 +482,7 @@ fn plan_assigned_scored(
             .map(|hi| search.shortlist(hi, h, &starts[hi]))
             .collect();
         trace(&format!("every-port shortlists at {h:.2} m"), &ts);
-        if per.iter().any(|c| c.is_empty()) {
+        if per.iter().any(std::vec::Vec::is_empty) {
             continue;
         }
         search.keep_best(&mut best, &per, h);

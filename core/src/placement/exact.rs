@@ -106,7 +106,7 @@ impl<'a> ArmObjective<'a> {
     pub fn new(arm: &'a ArmModel, port: &PortTargets, mounts: &MountSet, h0: f64) -> Self {
         let n_m = mounts.len();
         assert!(n_m <= MAX_MOUNTS);
-        let te: Vec<Isometry3<f64>> = mounts.mounts.iter().map(|m| m.t0_from_ee()).collect();
+        let te: Vec<Isometry3<f64>> = mounts.t0_from_ee();
         let mut offsets = vec![0u32];
         let (mut pos, mut rot) = (Vec::new(), Vec::new());
         for t in &port.targets {

@@ -100,7 +100,7 @@ pub(crate) fn plan_exact(
             let (c, _) = search(&objs[hi], &feas, &short, r, step, yaw_step, eo);
             per.push(c);
         }
-        if per.iter().any(|c| c.is_empty()) {
+        if per.iter().any(std::vec::Vec::is_empty) {
             continue;
         }
         if let Some((score, combo)) = best_combo(setups, &per, h0, h, spacing, eo) {

@@ -149,6 +149,11 @@ impl MountSet {
         }
     }
 
+    /// (ᴱT_t0)⁻¹ of every mount, in order.
+    pub fn t0_from_ee(&self) -> Vec<Isometry3<f64>> {
+        self.mounts.iter().map(Mount::t0_from_ee).collect()
+    }
+
     pub fn len(&self) -> usize {
         self.mounts.len()
     }

@@ -371,7 +371,10 @@ pub fn floor_figure(
                 port.id,
                 if port.arm == Side::Left { "L" } else { "R" }
             ),
-            endoscope: p.tools.get(&port.tool).is_some_and(|t| t.is_passive()),
+            endoscope: p
+                .tools
+                .get(&port.tool)
+                .is_some_and(super::super::task::tool::Tool::is_passive),
         })
         .collect();
     let bases = placement

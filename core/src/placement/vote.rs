@@ -355,8 +355,7 @@ pub fn vote_with(input: &VoteInput, table: &RunTable) -> ScoreMatrix {
     let n_ori = input.mounts.len();
     let n_b = grid.len();
     let ysign = if arm.mirrored { -1.0 } else { 1.0 };
-    let t0_from_ee: Vec<Isometry3<f64>> =
-        input.mounts.mounts.iter().map(|m| m.t0_from_ee()).collect();
+    let t0_from_ee: Vec<Isometry3<f64>> = input.mounts.t0_from_ee();
     let n_rel = grid.n_rel;
     let inv_dh = 1.0 / grid.dh;
     // Pooled voxels as tall as a height step (and not the exact table): one bin per voxel.
@@ -469,8 +468,7 @@ pub fn vote_plain(input: &VoteInput) -> ScoreMatrix {
     let yaws = yaw_table(grid);
     let n_ori = input.mounts.len();
     let entries = entries(arm);
-    let t0_from_ee: Vec<Isometry3<f64>> =
-        input.mounts.mounts.iter().map(|m| m.t0_from_ee()).collect();
+    let t0_from_ee: Vec<Isometry3<f64>> = input.mounts.t0_from_ee();
     accumulate(input, |range, h| {
         let mut obins = vec![0u32; yaws.len()];
         for i in range {

@@ -63,7 +63,10 @@ impl YawBinCache {
     pub(crate) fn at(&self, yaw: f64) -> YawBins {
         let key = yaw.to_bits();
         // A poisoned lock only means another thread panicked mid-lookup; the tables stay valid.
-        let mut entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
+        let mut entries = self
+            .entries
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         if let Some(i) = entries.iter().position(|(k, _)| *k == key) {
             let entry = entries.remove(i).expect("index from position");
             let table = entry.1.clone();

@@ -274,7 +274,7 @@ pub fn resolve_robot(name_or_path: &str) -> Result<PathBuf, RobotError> {
     }
     let mut known: Vec<String> = std::fs::read_dir(&dir)
         .map(|rd| {
-            rd.filter_map(|e| e.ok())
+            rd.filter_map(std::result::Result::ok)
                 .filter(|e| e.path().join("robot.yaml").is_file())
                 .map(|e| e.file_name().to_string_lossy().into_owned())
                 .collect()

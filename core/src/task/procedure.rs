@@ -502,7 +502,7 @@ pub fn procedures_dir() -> PathBuf {
 pub(crate) fn yaml_stems(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .map(|rd| {
-            rd.filter_map(|e| e.ok())
+            rd.filter_map(std::result::Result::ok)
                 .map(|e| e.path())
                 .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "yaml" || x == "yml"))
                 .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))

@@ -288,7 +288,7 @@ impl Worker {
         let (opt, eval) = targets(g, &checked, opts.optimization_samples)?;
         self.record_inputs(bag, &eval);
         pr.report("optimising", 0.3, None)?;
-        let robots: Vec<&RobotModel> = models.iter().map(|m| m.as_ref()).collect();
+        let robots: Vec<&RobotModel> = models.iter().map(std::convert::AsRef::as_ref).collect();
         let problem = Problem::new(&checked.procedure, robots.clone(), &opt)
             .map_err(|e| Stop::bad(format!("robots: {e}")))?;
         let placement = match plan(&problem, &opts) {

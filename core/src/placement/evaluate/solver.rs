@@ -154,7 +154,7 @@ impl IkSolver for LmIk {
             seed,
             ..self.opts.clone()
         };
-        let seed_refs: Vec<&[f64]> = seeds.iter().map(|q| q.as_slice()).collect();
+        let seed_refs: Vec<&[f64]> = seeds.iter().map(std::vec::Vec::as_slice).collect();
         let (fk, cs) = (&mut s.fk, &mut s.cs);
         let chain = &arm.chain;
         let coll = &arm.collision;

@@ -189,7 +189,7 @@ pub(crate) fn plan_warm(
             }
             per.push(scored);
         }
-        if per.iter().any(|c| c.is_empty()) {
+        if per.iter().any(std::vec::Vec::is_empty) {
             continue;
         }
         search.keep_best(&mut best, &per, h);
