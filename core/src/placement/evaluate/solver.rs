@@ -81,8 +81,47 @@ impl LmIk {
 const SELF_MOTION_STEP: f64 = 0.25;
 
 impl LmIk {
-    /// From a converged but colliding solution `q` (the first the starts found), steps along the arm's self-motion (the
-    /// Jacobian's null direction) re-converged by LM, until one clears the self-collision check.
+    /// A self-collision-free solution of `base_from_ee` from `seeds` and random starts (`opts`),
+    /// and, when `keep_colliding` and there is none, the first converged solution that collided.
+    fn free_ik(
+        arm: &ArmModel,
+        base_from_ee: &Isometry3<f64>,
+        opts: &IkOptions,
+        seeds: &[&[f64]],
+        keep_colliding: bool,
+        s: &mut SolverScratch,
+    ) -> (Option<Vec<f64>>, Option<Vec<f64>>) {
+        let (fk, cs) = (&mut s.fk, &mut s.cs);
+        let (chain, coll) = (&arm.chain, &arm.collision);
+        let mut colliding: Option<Vec<f64>> = None;
+        let mut accept = |q: &[f64]| {
+            fk_all(chain, fk, q);
+            let free = !coll.check(fk, cs);
+            if !free && keep_colliding && colliding.is_none() {
+                colliding = Some(q.to_vec());
+            }
+            free
+        };
+        let out = ik(
+            chain,
+            &mut s.ik,
+            &IkTarget::Pose(*base_from_ee),
+            opts,
+            seeds,
+            &mut accept,
+        );
+        let free = out.solutions.into_iter().next().map(|sol| sol.q);
+        (free, colliding)
+    }
+
+    /// Whether [`Self::self_motion_walk`] can run on `arm`: a redundant arm and a step budget.
+    fn walks(&self, arm: &ArmModel) -> bool {
+        arm.chain.dof() > 6 && self.self_motion_steps > 0
+    }
+
+    /// From a converged but colliding solution `q` (the first the starts found), steps along the
+    /// arm's self-motion (the Jacobian's null direction) re-converged by LM, until one clears the
+    /// self-collision check.
     fn self_motion_walk(
         &self,
         arm: &ArmModel,
@@ -93,46 +132,24 @@ impl LmIk {
     ) -> Option<Vec<f64>> {
         let chain = &arm.chain;
         let n = chain.dof();
-        if n <= 6 || self.self_motion_steps == 0 {
-            return None;
-        }
         fk_all(chain, &mut s.fk, q);
         let mut jac = nalgebra::Matrix6xX::zeros(n);
         crate::kinematics::jacobian(chain, &s.fk, &mut jac);
-        let jtj = jac.transpose() * &jac;
-        let eig = nalgebra::SymmetricEigen::new(jtj);
-        let k = eig.eigenvalues.imin();
-        let v = eig.eigenvectors.column(k).into_owned();
+        let eig = nalgebra::SymmetricEigen::new(jac.transpose() * &jac);
+        let v = eig.eigenvectors.column(eig.eigenvalues.imin()).into_owned();
         let opts = IkOptions {
             max_attempts: 1,
             seed,
             ..self.opts.clone()
         };
-        let coll = &arm.collision;
-        for k in 0..self.self_motion_steps {
+        (0..self.self_motion_steps).find_map(|k| {
             // ±0.25, ±0.5, ... rad along the unit null direction.
             let step = SELF_MOTION_STEP * (k / 2 + 1) as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
             let q0: Vec<f64> = (0..n)
                 .map(|i| (q[i] + step * v[i]).clamp(chain.lower[i], chain.upper[i]))
                 .collect();
-            let (fk, cs) = (&mut s.fk, &mut s.cs);
-            let mut accept = |q: &[f64]| {
-                fk_all(chain, fk, q);
-                !coll.check(fk, cs)
-            };
-            let out = ik(
-                chain,
-                &mut s.ik,
-                &IkTarget::Pose(*base_from_ee),
-                &opts,
-                &[q0.as_slice()],
-                &mut accept,
-            );
-            if let Some(sol) = out.solutions.into_iter().next() {
-                return Some(sol.q);
-            }
-        }
-        None
+            Self::free_ik(arm, base_from_ee, &opts, &[q0.as_slice()], false, s).0
+        })
     }
 }
 
@@ -155,31 +172,12 @@ impl IkSolver for LmIk {
             ..self.opts.clone()
         };
         let seed_refs: Vec<&[f64]> = seeds.iter().map(std::vec::Vec::as_slice).collect();
-        let (fk, cs) = (&mut s.fk, &mut s.cs);
-        let chain = &arm.chain;
-        let coll = &arm.collision;
-        let mut colliding: Option<Vec<f64>> = None;
-        let mut accept = |q: &[f64]| {
-            fk_all(chain, fk, q);
-            let free = !coll.check(fk, cs);
-            if !free && colliding.is_none() {
-                colliding = Some(q.to_vec());
-            }
-            free
-        };
-        let out = ik(
-            chain,
-            &mut s.ik,
-            &IkTarget::Pose(*base_from_ee),
-            &opts,
-            &seed_refs,
-            &mut accept,
-        );
-        if let Some(q) = out.solutions.into_iter().next().map(|s| s.q) {
-            return Some(q);
+        let walks = self.walks(arm);
+        match Self::free_ik(arm, base_from_ee, &opts, &seed_refs, walks, s) {
+            (Some(q), _) => Some(q),
+            (None, Some(q)) => self.self_motion_walk(arm, base_from_ee, &q, seed, s),
+            (None, None) => None,
         }
-        let q = colliding?;
-        self.self_motion_walk(arm, base_from_ee, &q, seed, s)
     }
 
     fn position_reachable(
