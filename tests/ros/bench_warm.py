@@ -8,14 +8,12 @@ port), the same goal again, and port 2 moved 2 cm and 5 cm (its own cone targets
 """
 import json, os, random, signal, subprocess, sys, time
 from pathlib import Path
-import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "ros"))
 os.environ["ROS_DOMAIN_ID"] = str(random.SystemRandom().randint(1, 101))
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from placement_client import Client, make_goal
-from test_suite import port_targets_msg
+from placement_client import Client, make_goal, moved_port_spec
 
 import tempfile
 tmp = Path(tempfile.mkdtemp(prefix="trocar-bench-warm-"))
@@ -42,17 +40,8 @@ try:
     base = dict(method="every-port", n_targets=200, seed=0)
     timed(make_goal(**base), "cold (maps loaded)")
     timed(make_goal(**base), "same goal again")
-    subprocess.run([str(REPO / "target/release/trocar"), "procedure", "sample", "cholecystectomy", "--port", "2", "-n", "200",
-                        "--out", str(tmp / "p2.json")], check=True, capture_output=True)
-    d = json.loads((tmp / "p2.json").read_text())
-    from trocar_msgs.msg import PortSpec
     for cm in (2, 5):
-        shift = np.array([cm / 100, 0, 0])
-        rcm = tuple(np.array(d["rcm"]) + shift)
-        tips = [(np.array(t["world_from_tip"][:3]) + shift, np.array(t["world_from_tip"][3:])) for t in d["targets"]]
-        s = PortSpec(); s.id, s.tool, s.humanoid, s.arm = 2, "endoscope", "g1_0", "left"
-        s.rcm.x, s.rcm.y, s.rcm.z = rcm
-        s.tip_targets = port_targets_msg(2, "endoscope", rcm, tips).tip_targets
+        s = moved_port_spec(2, "endoscope", "g1_0", "left", (cm / 100, 0.0, 0.0), 200)
         timed(make_goal(**base, ports=[s]), f"port 2 moved {cm} cm")
 finally:
     os.killpg(proc.pid, signal.SIGINT); proc.wait(30)

@@ -3,14 +3,17 @@ retries while the node is busy, and /tf_static."""
 
 from __future__ import annotations
 
+import json
 import re
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
 from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from rosutil import spin_until
+from rosutil import make_pose, spin_until, target_dir
 
 LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -32,6 +35,28 @@ def make_goal(**kw):
     for k, v in {**GOAL, **kw}.items():
         setattr(g, k, v)
     return g
+
+
+def moved_port_spec(port, tool, humanoid, arm, shift, n):
+    """A PortSpec for port `port` of cholecystectomy, held by `humanoid`'s `arm`, moved by `shift`
+    (m, world): its own cone targets (`n`, sampled by `trocar procedure sample`) and its RCM, shifted."""
+    from trocar_msgs.msg import PortSpec
+
+    with tempfile.TemporaryDirectory() as d:
+        out = Path(d) / "targets.json"
+        subprocess.run([str(target_dir() / "release" / "trocar"), "procedure", "sample", "cholecystectomy",
+                        "--port", str(port), "-n", str(n), "--out", str(out)], check=True, capture_output=True)
+        sampled = json.loads(out.read_text())
+    v = [float(x) for x in shift]
+    s = PortSpec()
+    s.id, s.tool, s.humanoid, s.arm = port, tool, humanoid, arm
+    s.rcm.x, s.rcm.y, s.rcm.z = (a + b for a, b in zip(sampled["rcm"], v))
+    s.tip_targets.header.frame_id = "world"
+    s.tip_targets.poses = [
+        make_pose(*(a + b for a, b in zip(t["world_from_tip"][:3], v)), t["world_from_tip"][3:])
+        for t in sampled["targets"]
+    ]
+    return s
 
 
 class Client:

@@ -3,21 +3,21 @@ busy, bad goals), its latched outputs and the recorded bag. The suite runs as in
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
-from placement_client import STATUS_ABORTED, STATUS_CANCELED, STATUS_SUCCEEDED, Client, bag_dir_of, make_goal, tf_static, LATCHED
-from rosutil import diff, make_pose, matrix_to_quat, spin_until, target_dir, to_plain
+from placement_client import (
+    STATUS_ABORTED, STATUS_CANCELED, STATUS_SUCCEEDED, Client, bag_dir_of, make_goal, moved_port_spec, tf_static, LATCHED,
+)
+from rosutil import diff, make_pose, matrix_to_quat, spin_until, to_plain
 from suite import call
 from test_suite import endoscope_targets, plan_tool_base, port_targets_msg, query
 
@@ -348,8 +348,6 @@ def test_a_moved_port_re_plans_from_the_previous_plan(ros_node, suite, planned):
     """Every-port goals of the same procedure and robots start from the node's previous plan
     (result `warm_start`): the same goal again, then port 2 moved 2 cm (explicit endoscope
     targets). Another method plans from scratch."""
-    from trocar_msgs.msg import PortSpec
-
     c = Client(ros_node)
     try:
         goal = make_goal(method="every-port")
@@ -357,19 +355,8 @@ def test_a_moved_port_re_plans_from_the_previous_plan(ros_node, suite, planned):
         assert r0.status == STATUS_SUCCEEDED, r0.result.message
         _, r1 = c.run(goal)
         assert r1.status == STATUS_SUCCEEDED and r1.result.warm_start, r1.result.message
-        # Port 2's own cone targets (sampled by the CLI), RCM and targets moved 2 cm along x.
-        out = Path(os.environ.get("PYTEST_TMPDIR", "/tmp")) / f"port2_{os.getpid()}.json"
-        subprocess.run([str(target_dir() / "release" / "trocar"), "procedure", "sample", "cholecystectomy",
-                        "--port", "2", "-n", "40", "--out", str(out)], check=True, capture_output=True)
-        sampled = json.loads(out.read_text())
-        shift = np.array([0.02, 0.0, 0.0])
-        rcm = tuple(np.array(sampled["rcm"]) + shift)
-        tips = [(np.array(t["world_from_tip"][:3]) + shift, np.array(t["world_from_tip"][3:]))
-                for t in sampled["targets"]]
-        s = PortSpec()
-        s.id, s.tool, s.humanoid, s.arm = 2, "endoscope", "g1_0", "left"
-        s.rcm.x, s.rcm.y, s.rcm.z = rcm
-        s.tip_targets = port_targets_msg(2, "endoscope", rcm, tips).tip_targets
+        # Port 2's own cone targets and RCM, moved 2 cm along x.
+        s = moved_port_spec(2, "endoscope", "g1_0", "left", (0.02, 0.0, 0.0), 40)
         t = time.monotonic()
         _, r2 = c.run(make_goal(method="every-port", ports=[s]))
         seconds = time.monotonic() - t
