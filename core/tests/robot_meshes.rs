@@ -81,6 +81,28 @@ fn package_and_relative_mesh_paths_resolve_to_hulls() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A capability map is keyed by the model hash: a robot whose URDF is unchanged but whose
+/// collision mesh was replaced must not match the maps built on the old mesh.
+#[test]
+fn the_model_hash_follows_the_collision_meshes() {
+    let dir = std::env::temp_dir().join(format!("trocar-mesh-hash-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("t.urdf"), urdf("part.stl")).unwrap();
+    std::fs::write(dir.join("robot.yaml"), yaml("t.urdf")).unwrap();
+    std::fs::write(dir.join("part.stl"), CUBE_STL).unwrap();
+    let first = Robot::load(&dir.join("robot.yaml")).unwrap().model_hash;
+    let again = Robot::load(&dir.join("robot.yaml")).unwrap().model_hash;
+    assert_eq!(first, again, "the hash is not deterministic");
+    std::fs::write(
+        dir.join("part.stl"),
+        CUBE_STL.replace("vertex 0.1 0.2 0.3", "vertex 0.1 0.2 0.31"),
+    )
+    .unwrap();
+    let moved = Robot::load(&dir.join("robot.yaml")).unwrap().model_hash;
+    assert_ne!(first, moved, "a changed mesh kept the model hash");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn original_g1_loads_with_its_stl_meshes() {
     let dir =

@@ -39,6 +39,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import trimesh
+
+import hull_cover
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 
@@ -54,6 +56,12 @@ FIT_TARGET = 0.985      # fraction of the fitting points a part's primitive must
 VERTEX_TARGET = 0.97    # minimum final vertex coverage per link (primitives inflated until reached)
 N_SAMPLES = 20000       # area-uniform surface samples per link mesh (seeded)
 N_FIT = 2500            # points of each kind used while optimising
+# kind "hulls" (hull_cover.py): per-part overshoot targets, below the model's bounds (p95 <= 10 mm, max <= 20 mm)
+# so that the whole link's measure, taken on the union, stays inside them; parts and vertices per hull bounded
+HULL_P95_MM = 8.0
+HULL_MAX_MM = 17.0
+HULL_MAX_PARTS = 16
+HULL_MAX_VERTICES = 48
 SEED = 0
 
 # ----------------------------------------------------------------------------------------------------------
@@ -74,15 +82,15 @@ CONFIG = {
         "fit": {
             "pelvis": {"kind": "auto", "max_parts": 2, "sym": True, "merge": ["pelvis_contour_link"]},
             "waist_yaw_link": {"kind": "cylinder", "sym": True},
-            "torso_link": {"kind": "auto", "max_parts": 3, "keep": 0.95, "sym": True, "merge": ["logo_link"]},
-            "head_link": {"kind": "auto", "max_parts": 2, "sym": True},
+            "torso_link": {"kind": "auto", "max_parts": 3, "keep": 0.95, "sym": True, "merge": ["logo_link"], "hull_parts": 32, "hull_p95_mm": 7.0},
+            "head_link": {"kind": "auto", "max_parts": 2, "sym": True, "hull_parts": 32, "hull_p95_mm": 7.0},
             "left_hip_pitch_link": {"kind": "auto", "max_parts": 2},
             "left_hip_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_hip_yaw_link": {"kind": "auto", "max_parts": 2},
+            "left_hip_yaw_link": {"kind": "auto", "max_parts": 2, "hull_parts": 32, "hull_p95_mm": 7.0},
             "left_knee_link": {"kind": "auto", "max_parts": 2},
             "left_shoulder_pitch_link": {"kind": "auto", "max_parts": 1},
             "left_shoulder_roll_link": {"kind": "auto", "max_parts": 2},
-            "left_shoulder_yaw_link": {"kind": "auto", "max_parts": 2},
+            "left_shoulder_yaw_link": {"kind": "auto", "max_parts": 2, "hull_parts": 32, "hull_p95_mm": 7.0},
             "left_elbow_link": {"kind": "auto", "max_parts": 2},
             "left_wrist_roll_link": {"kind": "auto", "max_parts": 1},
             "left_wrist_pitch_link": {"kind": "auto", "max_parts": 1},
@@ -351,8 +359,11 @@ def point_sets(mesh):
 
 
 def prim_sdf(pr, P):
-    Q = (P - pr["pos"]) @ pr["R"]  # local coordinates
     t = pr["type"]
+    if t == "hull":  # exact inside, a lower bound of the distance outside
+        n, d, _ = hull_cover.hull_planes(pr["V"])
+        return np.concatenate([(P[i:i + 20000] @ n.T - d).max(axis=1) for i in range(0, len(P), 20000)])
+    Q = (P - pr["pos"]) @ pr["R"]  # local coordinates
     if t == "sphere":
         return np.linalg.norm(Q, axis=1) - pr["radius"]
     if t == "box":
@@ -376,6 +387,8 @@ def union_sdf(prims, P):
 
 def prim_volume(pr):
     t = pr["type"]
+    if t == "hull":
+        return float(hull_cover.ConvexHull(pr["V"]).volume)
     if t == "sphere":
         return 4 / 3 * math.pi * pr["radius"] ** 3
     if t == "box":
@@ -389,6 +402,8 @@ def prim_volume(pr):
 
 def prim_aabb(pr):
     t = pr["type"]
+    if t == "hull":
+        return pr["V"].min(axis=0), pr["V"].max(axis=0)
     if t == "sphere":
         e = np.full(3, pr["radius"])
     elif t == "box":
@@ -421,6 +436,8 @@ def _fib_sphere(n):
 def prim_surface(pr, spacing=0.002):
     """Deterministic, roughly uniform samples on the primitive's surface (root frame of the primitive pose)."""
     t = pr["type"]
+    if t == "hull":
+        return hull_cover.hull_surface(pr["V"], spacing=spacing)
     if t == "sphere":
         r = pr["radius"]
         Q = _fib_sphere(max(50, int(4 * math.pi * r * r / spacing ** 2))) * r
@@ -468,6 +485,9 @@ def prim_surface(pr, spacing=0.002):
 
 def mirror_prim(pr):
     q = dict(pr)
+    if pr["type"] == "hull":
+        q["V"] = pr["V"] @ S_MIRROR
+        return q
     q["pos"] = S_MIRROR @ pr["pos"]
     q["R"] = S_MIRROR @ pr["R"] @ S_MIRROR
     return q
@@ -541,7 +561,10 @@ def canonical(pr):
 
 
 def round_prim(pr):
-    """Round for the URDF text: positions to 0.1 mm, angles to 1e-6 rad, sizes up to the next 0.1 mm."""
+    """Round for the URDF text: positions to 0.1 mm, angles to 1e-6 rad, sizes up to the next 0.1 mm (a hull:
+    vertices to float32, as its STL file holds them)."""
+    if pr["type"] == "hull":
+        return dict(pr, V=pr["V"].astype(np.float32).astype(float), rpy=np.zeros(3))
     pr = canonical(pr)
     q = dict(pr)
     q["pos"] = np.round(np.asarray(pr["pos"]), 4) + 0.0
@@ -560,6 +583,9 @@ def round_prim(pr):
 
 def inflate(pr, d):
     q = dict(pr)
+    if q["type"] == "hull":
+        q["V"] = hull_cover.offset(pr["V"], d)
+        return q
     if "radius" in q:
         q["radius"] = q["radius"] + d
     if "size" in q:
@@ -822,12 +848,36 @@ def subsample(X, n, rng):
     return X[np.sort(rng.choice(len(X), n, replace=False))]
 
 
+def fit_hulls(mesh, V, S, spec):
+    """hull_cover.decompose of the link's points, cached under ~/.cache/trocar/hullfit by the mesh, the spec
+    and the hull settings (a re-run refits only what changed)."""
+    import hashlib
+    settings = [HULL_P95_MM, HULL_MAX_MM, spec.get("hull_parts", HULL_MAX_PARTS), HULL_MAX_VERTICES,
+                spec.get("hull_p95_mm"), N_SAMPLES, SEED]
+    key = hashlib.sha256(np.asarray(mesh.vertices, float).tobytes() + np.asarray(mesh.faces).tobytes()
+                         + json.dumps(settings).encode() + open(hull_cover.__file__, "rb").read()).hexdigest()
+    path = os.path.join(os.path.expanduser("~/.cache/trocar/hullfit"), key[:32] + ".npz")
+    if os.path.isfile(path):
+        z = np.load(path)
+        return [z[k] for k in sorted(z.files, key=int)]
+    dense, _ = trimesh.sample.sample_surface(mesh, 400000, seed=SEED)
+    tree = cKDTree(np.vstack([dense, mesh.vertices]))
+    hulls = hull_cover.decompose(np.vstack([V, S]), tree, spec.get("hull_p95_mm", HULL_P95_MM), HULL_MAX_MM,
+                                 spec.get("hull_parts", HULL_MAX_PARTS), HULL_MAX_VERTICES)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    np.savez(path, **{str(i): W for i, W in enumerate(hulls)})
+    return hulls
+
+
 def fit_link(mesh, spec):
     V, S = point_sets(mesh)
     rng = np.random.default_rng(SEED)
     P = np.vstack([subsample(V, N_FIT, rng), subsample(S, N_FIT, rng)])
     sym = spec.get("sym", False)
     kind = spec.get("kind", "auto")
+    if kind == "hulls":
+        return [round_prim({"type": "hull", "V": W, "pos": np.zeros(3), "R": np.eye(3)})
+                for W in fit_hulls(mesh, V, S, spec)]
     if kind == "auto":
         _, prims = fit_auto(P, FIT_TARGET, sym, spec.get("max_parts", 2), keep=spec.get("keep", 0.85))
     else:
@@ -915,6 +965,8 @@ def fmtv(v, nd=6):
 
 def geom_xml(pr, capsules_as_cylinders=False):
     t = pr["type"]
+    if t == "hull":
+        return [f'<mesh filename="{pr["file"]}"/>']
     if t == "sphere":
         return [f'<sphere radius="{fmt(pr["radius"], 4)}"/>']
     if t == "box":
@@ -938,6 +990,9 @@ def collision_xml(link, prims, capsules_as_cylinders):
             items = [(cyl, pr["pos"]), (dict(sph, pos=pr["pos"] + z), pr["pos"] + z),
                      (dict(sph, pos=pr["pos"] - z), pr["pos"] - z)]
         for it, pos in items:
+            if it["type"] == "hull":
+                it["file"] = f"hulls/{link}_c{k}.stl"
+                pos = np.zeros(3)
             rpy = it.get("rpy", R_to_rpy(it["R"]))
             out.append(f'    <collision name="{link}_c{k}">')
             out.append(f'      <origin xyz="{fmtv(pos, 4)}" rpy="{fmtv(rpy, 6)}"/>')
@@ -964,6 +1019,10 @@ def write_urdf(path, robot, orig, cfg, prims_by_link, capsules_as_cylinders):
          "  Capsules are written as cylinder + two spheres (standard URDF only).",
          "-->",
          f'<robot name="{robot}">']
+    hull_dir = os.path.join(os.path.dirname(path), "hulls")
+    if os.path.isdir(hull_dir):
+        for f in os.listdir(hull_dir):
+            os.remove(os.path.join(hull_dir, f))
     for ln in orig.links:
         prims = prims_by_link.get(ln)
         if not prims:
@@ -972,6 +1031,10 @@ def write_urdf(path, robot, orig, cfg, prims_by_link, capsules_as_cylinders):
         L.append(f'  <link name="{ln}">')
         L += collision_xml(ln, prims, capsules_as_cylinders)
         L.append("  </link>")
+        for pr in prims:
+            if pr["type"] == "hull":
+                os.makedirs(hull_dir, exist_ok=True)
+                trimesh.convex.convex_hull(pr["V"]).export(os.path.join(os.path.dirname(path), pr["file"]))
     for j in orig.joints:
         L.append(f'  <joint name="{j["name"]}" type="{j["type"]}">')
         if j["xyz"] is not None:
@@ -990,6 +1053,8 @@ def write_urdf(path, robot, orig, cfg, prims_by_link, capsules_as_cylinders):
 
 
 def prim_json(pr):
+    if pr["type"] == "hull":
+        return {"type": "hull", "file": pr.get("file"), "vertices": int(len(pr["V"]))}
     d = {"type": pr["type"], "xyz": [float(x) for x in pr["pos"]], "rpy": [float(x) for x in pr["rpy"]]}
     for k in ("radius", "length"):
         if k in pr:
@@ -1001,6 +1066,8 @@ def prim_json(pr):
 
 def prim_str(pr):
     t = pr["type"]
+    if t == "hull":
+        return f"hull {pr['vertices']}v"
     if t == "sphere":
         return f"sphere r={pr['radius']*1e3:.1f}"
     if t == "box":
@@ -1013,7 +1080,11 @@ def prim_str(pr):
 
 def fcl_obj(pr, T_link):
     t = pr["type"]
-    if t == "sphere":
+    if t == "hull":
+        h = trimesh.convex.convex_hull(pr["V"])
+        faces = np.hstack([np.full((len(h.faces), 1), 3), h.faces]).ravel()
+        g = fcl.Convex(np.asarray(h.vertices, float), len(h.faces), faces)
+    elif t == "sphere":
         g = fcl.Sphere(pr["radius"])
     elif t == "box":
         g = fcl.Box(*pr["size"])
@@ -1148,10 +1219,13 @@ def floor_cm(x):
 # Main per robot
 # ----------------------------------------------------------------------------------------------------------
 
-def build_fit_table(orig, cfg):
-    """Fit left/central links, derive right links; returns {link: prims}, {link: info}."""
+def build_fit_table(orig, cfg, hulls=False):
+    """Fit left/central links, derive right links; returns {link: prims}, {link: info}. With `hulls`, every link
+    is covered by convex hulls (kind "hulls") instead of the per-link primitive kinds of CONFIG."""
     fits, info = {}, {}
     for link, spec in cfg["fit"].items():
+        if hulls:
+            spec = {**spec, "kind": "hulls"}
         mesh = link_mesh(orig, link, spec.get("merge", ()))
         print(f"  fitting {link} ({spec.get('kind')}) ...", flush=True)
         fits[link] = fit_link(mesh, spec)
@@ -1183,13 +1257,13 @@ def is_arm_body(pair, cfg):
     return is_arm(pair[0]) != is_arm(pair[1])
 
 
-def run_robot(robot, src_root, capsules_as_cylinders=False):
+def run_robot(robot, src_root, capsules_as_cylinders=False, hulls=False):
     cfg = CONFIG[robot]
     orig = Original(os.path.join(src_root, cfg["src"]), src_root)
     outdir = os.path.join(ROBOTS_DIR, robot)
     os.makedirs(outdir, exist_ok=True)
     print(f"[{robot}] {orig.path}")
-    fits, info = build_fit_table(orig, cfg)
+    fits, info = build_fit_table(orig, cfg, hulls)
 
     # evaluation
     report = {}
@@ -1257,7 +1331,7 @@ def run_robot(robot, src_root, capsules_as_cylinders=False):
     # are physically adjacent too (e.g. both sides of a wrist or hip joint pair): never checked either
     near = {key(p) for p in set(d0) | set(dn)
             if joint_distance(orig, *p) == 2 and min(d0[p], dn[p]) < NEAR_MM / 1e3}
-    manual = {key(p) for p in MANUAL_ALLOWED.get(robot, [])}
+    manual = set() if hulls else {key(p) for p in MANUAL_ALLOWED.get(robot, [])}
     extra = sorted((over0 | overn | near | manual) - adj_set, key=lambda p: (order[p[0]], order[p[1]]))
     allowed = sorted(adj_set, key=lambda p: (order[p[0]], order[p[1]])) + extra
     allowed_set = set(allowed)
@@ -1404,13 +1478,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("src", help="folder holding g1_description/, h1_description/, h1_2_description/")
     ap.add_argument("--robot", choices=sorted(CONFIG), action="append")
+    ap.add_argument("--hulls", action="store_true",
+                    help="cover each link with convex hulls (hull_cover.py, written as STL under hulls/) instead "
+                         "of one or a few primitives (the committed models)")
     ap.add_argument("--capsules-as-cylinders", action="store_true",
                     help="write each capsule as cylinder + 2 spheres (standard URDF only)")
     a = ap.parse_args()
     if fcl is None:
         sys.exit("python-fcl is required (pip install -r robots/tools/requirements.txt)")
     for r in a.robot or ["g1", "h1", "h1_2"]:
-        s = run_robot(r, os.path.abspath(a.src), a.capsules_as_cylinders)
+        s = run_robot(r, os.path.abspath(a.src), a.capsules_as_cylinders, a.hulls)
         t = totals(s)
         print(f"[{r}] {t}")
 

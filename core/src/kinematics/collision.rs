@@ -33,7 +33,7 @@ struct Placed {
 
 /// A shape's support function h(d) = max over its points x of x · d, in its own frame, for the
 /// shapes that have a closed form (a separating-axis test before the narrow phase).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 enum Support {
     Ball(f64),
     /// Segment ends and radius.
@@ -42,6 +42,8 @@ enum Support {
     Cylinder(f64, f64),
     /// Half extents.
     Cuboid(Vector3<f64>),
+    /// A convex polyhedron's vertices (the maximum of x · d over them).
+    Convex(std::sync::Arc<[Vector3<f64>]>),
     None,
 }
 
@@ -56,6 +58,8 @@ impl Support {
             Support::Cylinder(c.half_height, c.radius)
         } else if let Some(c) = shape.as_cuboid() {
             Support::Cuboid(v(c.half_extents))
+        } else if let Some(c) = shape.as_convex_polyhedron() {
+            Support::Convex(c.points().iter().map(|&p| v(p)).collect())
         } else {
             Support::None
         }
@@ -69,6 +73,10 @@ impl Support {
             Support::Capsule(a, b, r) => a.dot(d).max(b.dot(d)) + r,
             Support::Cylinder(h, r) => h * d.y.abs() + r * (d.x * d.x + d.z * d.z).max(0.0).sqrt(),
             Support::Cuboid(e) => e.x * d.x.abs() + e.y * d.y.abs() + e.z * d.z.abs(),
+            Support::Convex(ref points) => points
+                .iter()
+                .map(|p| p.dot(d))
+                .fold(f64::NEG_INFINITY, f64::max),
             Support::None => return None,
         })
     }
@@ -181,8 +189,38 @@ fn shape_capsule(
             .sqrt();
         return ([-end, end], r, false);
     }
-    // Other shapes (convex hulls of meshes): the bounding sphere.
+    if let Some(c) = shape.as_convex_polyhedron() {
+        let points: Vec<Vector3<f64>> = c.points().iter().map(|p| v(p.x, p.y, p.z)).collect();
+        return hull_capsule(&points).unwrap_or(([sphere.0; 2], sphere.1, false));
+    }
+    // Other shapes: the bounding sphere.
     ([sphere.0; 2], sphere.1, false)
+}
+
+/// A capsule around `points` (a convex hull's vertices, which bound it): the axis along their
+/// principal direction through their centroid, cut to the extent of their projections, and the
+/// radius the farthest point's distance to that segment. None for an empty or non-finite set.
+fn hull_capsule(points: &[Vector3<f64>]) -> Option<([Vector3<f64>; 2], f64, bool)> {
+    let n = points.len() as f64;
+    let mean = points.iter().sum::<Vector3<f64>>() / n;
+    let cov = points.iter().fold(nalgebra::Matrix3::zeros(), |c, p| {
+        c + (p - mean) * (p - mean).transpose()
+    });
+    let eig = cov.symmetric_eigen();
+    let k = eig.eigenvalues.imax();
+    let axis = eig.eigenvectors.column(k).into_owned();
+    let (lo, hi) = points
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            let t = (p - mean).dot(&axis);
+            (l.min(t), h.max(t))
+        });
+    let ends = [mean + axis * lo, mean + axis * hi];
+    let radius = points
+        .iter()
+        .map(|p| segment_distance(p, p, &ends[0], &ends[1]))
+        .fold(0.0, f64::max);
+    (radius.is_finite() && lo.is_finite()).then_some((ends, radius, false))
 }
 
 /// Distance between segments [p1, q1] and [p2, q2] (either may be a point): the one
@@ -683,6 +721,15 @@ mod tests {
                 Vector::new(0.0, 0.1, 0.3),
                 0.04,
             ),
+            SharedShape::convex_hull(
+                &(0..40)
+                    .map(|_| {
+                        let d = crate::capmap::validate::random_unit(&mut rng);
+                        Vector::new(0.1 * d.x, 0.03 * d.y + 0.02, 0.2 * d.z)
+                    })
+                    .collect::<Vec<_>>(),
+            )
+            .unwrap(),
         ];
         for shape in &shapes {
             let sup = Support::of(shape);
@@ -691,6 +738,8 @@ mod tests {
             } else if let Some(c) = shape.as_cuboid() {
                 c
             } else if let Some(c) = shape.as_ball() {
+                c
+            } else if let Some(c) = shape.as_convex_polyhedron() {
                 c
             } else {
                 shape.as_capsule().unwrap()
@@ -707,15 +756,10 @@ mod tests {
             }
         }
         assert!(matches!(
-            Support::of(
-                &SharedShape::convex_hull(&[
-                    Vector::new(0.0, 0.0, 0.0),
-                    Vector::new(1.0, 0.0, 0.0),
-                    Vector::new(0.0, 1.0, 0.0),
-                    Vector::new(0.0, 0.0, 1.0),
-                ])
-                .unwrap()
-            ),
+            Support::of(&SharedShape::compound(vec![(
+                Pose::identity(),
+                SharedShape::ball(0.1)
+            )])),
             Support::None
         ));
     }

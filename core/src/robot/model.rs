@@ -50,7 +50,7 @@ pub struct Robot {
     pub config: RobotConfig,
     pub tree: UrdfTree,
     pub base_link: usize,
-    /// SHA-256 (hex) of what a capability map depends on: the URDF text and the kinematic part of
+    /// SHA-256 (hex) of what a capability map depends on: the URDF text, its collision meshes and the kinematic part of
     /// robot.yaml (base frame, locked joints, arms with their end effectors and nominal poses, allowed
     /// collision pairs). Comments, footprint, heights and the tool mount do not change it, so editing
     /// them keeps the cached maps valid.
@@ -92,8 +92,9 @@ impl Robot {
             }
         }
         check_joint_values(&tree, &config, base_link)?;
-        let model_hash = kinematic_hash(&config, urdf_text);
-        let (shapes, missing_meshes) = collision_shapes(&tree, mesh)?;
+        let mut meshes = Sha256::new();
+        let (shapes, missing_meshes) = collision_shapes(&tree, mesh, &mut meshes)?;
+        let model_hash = kinematic_hash(&config, urdf_text, &format!("{:x}", meshes.finalize()));
         let left = ArmChain::new(&tree, &config, Side::Left)?;
         let right = ArmChain::new(&tree, &config, Side::Right)?;
         Ok(Robot {
@@ -317,9 +318,12 @@ fn resolve_mesh(urdf_dir: &Path, uri: &str) -> Option<PathBuf> {
     candidates.into_iter().find(|p| p.is_file())
 }
 
+/// The collision shapes of `tree`'s links, and the mesh URIs that did not resolve; the bytes of
+/// each mesh read go into `mesh_digest` (a map built on other meshes must not match).
 fn collision_shapes(
     tree: &UrdfTree,
     mesh: &dyn Fn(&str) -> Option<PathBuf>,
+    mesh_digest: &mut Sha256,
 ) -> Result<(Vec<CollisionShape>, Vec<String>), RobotError> {
     let mut shapes = Vec::new();
     let mut missing = Vec::new();
@@ -360,10 +364,12 @@ fn collision_shapes(
                         continue;
                     };
                     let s = scale.map(|s| *s).unwrap_or([1.0; 3]);
-                    let hull = load_stl_hull(&path, s).map_err(|message| RobotError::Mesh {
-                        link: link.name.clone(),
-                        path: path.display().to_string(),
-                        message,
+                    let hull = load_stl_hull(&path, s, mesh_digest).map_err(|message| {
+                        RobotError::Mesh {
+                            link: link.name.clone(),
+                            path: path.display().to_string(),
+                            message,
+                        }
                     })?;
                     (hull, origin)
                 }
@@ -422,8 +428,9 @@ fn check_shape(g: &urdf_rs::Geometry) -> Result<(), String> {
 
 /// Convex hull of an STL file's vertices, scaled; the file at most [`MAX_MESH_BYTES`], every
 /// scaled vertex within [`MAX_LENGTH`] of the link frame.
-fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
+fn load_stl_hull(path: &Path, scale: [f64; 3], digest: &mut Sha256) -> Result<SharedShape, String> {
     let bytes = read_bounded(path, MAX_MESH_BYTES).map_err(|e| e.to_string())?;
+    digest.update(&bytes);
     let mesh = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).map_err(|e| e.to_string())?;
     let pts: Vec<parry3d_f64::math::Vector> = mesh
         .vertices
@@ -447,9 +454,10 @@ fn load_stl_hull(path: &Path, scale: [f64; 3]) -> Result<SharedShape, String> {
     SharedShape::convex_hull(&pts).ok_or_else(|| "degenerate mesh (no convex hull)".to_string())
 }
 
-/// SHA-256 (hex) of the URDF text and the map-relevant fields of the configuration (see
-/// [`Robot::model_hash`]), serialized canonically (JSON of sorted maps).
-pub(crate) fn kinematic_hash(config: &RobotConfig, urdf_text: &str) -> String {
+/// SHA-256 (hex) of the URDF text, the digest of the collision meshes it loaded, and the
+/// map-relevant fields of the configuration (see [`Robot::model_hash`]), serialized canonically
+/// (JSON of sorted maps).
+pub(crate) fn kinematic_hash(config: &RobotConfig, urdf_text: &str, meshes: &str) -> String {
     let kinematic = serde_json::json!({
         "base_frame": config.base_frame,
         "locked_joints": config.locked_joints,
@@ -458,6 +466,8 @@ pub(crate) fn kinematic_hash(config: &RobotConfig, urdf_text: &str) -> String {
     });
     let mut h = Sha256::new();
     h.update(urdf_text.as_bytes());
+    h.update([0u8]);
+    h.update(meshes.as_bytes());
     h.update([0u8]);
     h.update(kinematic.to_string().as_bytes());
     format!("{:x}", h.finalize())

@@ -11,7 +11,7 @@
 //! |---|---|
 //! | each `<capsule>` becomes a `<cylinder>` and two `<sphere>`s (same solid) | `capsule` is a urdf-rs extension; urdfdom and urdf_parser_py refuse it |
 //! | links without `<visual>` get their collision geometry as visuals | the models are collision primitives only; RViz draws visuals |
-//! | meshes are left out | nothing outside the repository is referenced (the shipped models have none) |
+//! | a relative mesh path becomes `package://trocar/robots/<robot>/<path>` | the shipped models' convex hulls (`robots/<robot>/hulls/`), found where the colcon install puts `robots/` |
 //! | a fixed joint `<h>/<side>_ee_joint` adds link `<h>/<side>_ee` (tip link · `ee_offset`) | the end-effector frames of `/tf_static` |
 
 use nalgebra::{Point3, Vector3};
@@ -53,9 +53,9 @@ struct Part {
     geometry: String,
 }
 
-/// A geometry as standard URDF parts: a capsule as a cylinder and its two end spheres; a mesh as
-/// nothing.
-fn parts(pose: &Pose, geometry: &Geometry) -> Vec<Part> {
+/// A geometry as standard URDF parts: a capsule as a cylinder and its two end spheres; a mesh by
+/// a URI under `package_dir` (`package://…`) when its path is relative.
+fn parts(pose: &Pose, geometry: &Geometry, package_dir: &str) -> Vec<Part> {
     let (xyz, rpy) = (pose.xyz.0, pose.rpy.0);
     let part = |xyz, geometry| Part { xyz, rpy, geometry };
     match geometry {
@@ -80,26 +80,37 @@ fn parts(pose: &Pose, geometry: &Geometry) -> Vec<Part> {
                 end(-length / 2.0),
             ]
         }
-        Geometry::Mesh { .. } => vec![],
+        Geometry::Mesh { filename, scale } => {
+            let uri = if filename.contains("://") || filename.starts_with('/') {
+                filename.clone()
+            } else {
+                format!("{package_dir}/{filename}")
+            };
+            let scale = scale.map_or(String::new(), |s| format!(" scale=\"{}\"", triple(&s.0)));
+            vec![part(
+                xyz,
+                format!("<mesh filename=\"{}\"{scale}/>", escape(&uri)),
+            )]
+        }
     }
 }
 
-fn write_link(out: &mut String, prefix: &str, link: &Link) {
+fn write_link(out: &mut String, prefix: &str, link: &Link, package_dir: &str) {
     let name = escape(&prefixed(prefix, &link.name));
     let collisions: Vec<Part> = link
         .collision
         .iter()
-        .flat_map(|c| parts(&c.origin, &c.geometry))
+        .flat_map(|c| parts(&c.origin, &c.geometry, package_dir))
         .collect();
     let visuals: Vec<Part> = if link.visual.is_empty() {
         link.collision
             .iter()
-            .flat_map(|c| parts(&c.origin, &c.geometry))
+            .flat_map(|c| parts(&c.origin, &c.geometry, package_dir))
             .collect()
     } else {
         link.visual
             .iter()
-            .flat_map(|v| parts(&v.origin, &v.geometry))
+            .flat_map(|v| parts(&v.origin, &v.geometry, package_dir))
             .collect()
     };
     if visuals.is_empty() && collisions.is_empty() {
@@ -179,6 +190,16 @@ fn write_joint(out: &mut String, prefix: &str, j: &Joint) {
 pub(crate) fn robot_description(robot: &Robot, prefix: &str) -> String {
     let urdf = &robot.tree.robot;
     let mut out = String::with_capacity(64 * 1024);
+    let urdf_dir = robot
+        .config
+        .urdf
+        .parent()
+        .unwrap_or(std::path::Path::new(""));
+    let package_dir = format!("package://trocar/robots/{}", robot.name())
+        + &urdf_dir
+            .to_str()
+            .filter(|d| !d.is_empty())
+            .map_or(String::new(), |d| format!("/{d}"));
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
     let source = robot
         .config
@@ -199,7 +220,7 @@ pub(crate) fn robot_description(robot: &Robot, prefix: &str) -> String {
         escape(&prefixed(prefix, "trocar_grey"))
     );
     for link in &urdf.links {
-        write_link(&mut out, prefix, link);
+        write_link(&mut out, prefix, link, &package_dir);
     }
     for j in &urdf.joints {
         write_joint(&mut out, prefix, j);
@@ -300,10 +321,17 @@ mod tests {
         for name in ["g1", "h1", "h1_2"] {
             let robot = load(name);
             let xml = robot_description(&robot, "g1_0");
-            assert!(
-                !xml.contains("<capsule") && !xml.contains("<mesh"),
-                "{name}"
-            );
+            assert!(!xml.contains("<capsule"), "{name}");
+            // Every mesh is a package URI of a file the colcon install carries.
+            let dir = trocar::robot::resolve_robot(name).unwrap();
+            let dir = dir.parent().unwrap();
+            for uri in xml.split("<mesh filename=\"").skip(1) {
+                let uri = &uri[..uri.find('"').unwrap()];
+                let rel = uri
+                    .strip_prefix(&format!("package://trocar/robots/{name}/"))
+                    .unwrap_or_else(|| panic!("{name}: {uri}"));
+                assert!(dir.join(rel).is_file(), "{name}: {uri}");
+            }
             // Well below the size where Fast DDS's default socket buffers drop messages.
             assert!(xml.len() < 100_000, "{name}: {} bytes", xml.len());
             let r = parse_urdf(&xml).unwrap();
@@ -345,6 +373,7 @@ mod tests {
                 radius: 0.05,
                 length: 0.2,
             },
+            "",
         );
         assert_eq!(p.len(), 3);
         let axis = iso_xyz_rpy(pose.xyz.0, pose.rpy.0).rotation * Vector3::z();
@@ -352,6 +381,27 @@ mod tests {
         assert!((a - axis * 0.1).norm() < 1e-12);
         let b = Vector3::from(p[2].xyz) - Vector3::from(pose.xyz.0);
         assert!((b + axis * 0.1).norm() < 1e-12);
+    }
+
+    #[test]
+    fn relative_meshes_become_package_uris_and_others_are_kept() {
+        let pose = Pose::default();
+        let mesh = |f: &str| Geometry::Mesh {
+            filename: f.to_string(),
+            scale: None,
+        };
+        let uri = |f: &str| {
+            parts(&pose, &mesh(f), "package://trocar/robots/g1")[0]
+                .geometry
+                .clone()
+        };
+        assert_eq!(
+            uri("hulls/torso_c0.stl"),
+            "<mesh filename=\"package://trocar/robots/g1/hulls/torso_c0.stl\"/>"
+        );
+        for kept in ["package://other/m.stl", "file:///m.stl", "/abs/m.stl"] {
+            assert_eq!(uri(kept), format!("<mesh filename=\"{kept}\"/>"));
+        }
     }
 
     #[test]
