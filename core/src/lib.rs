@@ -10,3 +10,4 @@ mod linalg;
 pub mod placement;
 pub mod robot;
 pub mod task;
+pub mod yaml;

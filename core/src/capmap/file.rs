@@ -145,6 +145,9 @@ fn parse(bytes: &[u8], path: &Path) -> Result<(MapMeta, usize), CapmapError> {
     if !meta_len.is_multiple_of(8) {
         return Err(bad("header length is not a multiple of 8".into()));
     }
+    if !payload_len.is_multiple_of(8) {
+        return Err(bad("payload length is not a multiple of 8".into()));
+    }
     let meta_bytes = &bytes[PREFIX..PREFIX + meta_len as usize];
     let meta: MapMeta =
         serde_json::from_slice(meta_bytes).map_err(|e| bad(format!("JSON header: {e}")))?;
@@ -158,11 +161,34 @@ pub fn load(path: &Path) -> Result<CapabilityMap, CapmapError> {
     // file does not change under us; all bytes are validated before use.
     let mm = unsafe { memmap2::Mmap::map(&f) }.map_err(io(path))?;
     let (meta, offset) = parse(&mm, path)?;
+    assemble(meta, Storage::Mapped { map: mm, offset }, path)
+}
+
+/// Load a map from the bytes of a map file (copied, not mapped), with every check of [`load`];
+/// `path` is only used in messages.
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<CapabilityMap, CapmapError> {
+    let (meta, offset) = parse(bytes, path)?;
+    let payload = &bytes[offset..];
+    let mut words = vec![0u64; payload.len().div_ceil(8)];
+    bytemuck::cast_slice_mut::<u64, u8>(&mut words)[..payload.len()].copy_from_slice(payload);
+    assemble(meta, Storage::Owned(words), path)
+}
+
+/// The grid, the section table and the direction lattice of a parsed header checked against the
+/// payload.
+fn assemble(meta: MapMeta, storage: Storage, path: &Path) -> Result<CapabilityMap, CapmapError> {
+    // The sections first: a header's grid is only built once the payload holds what it implies.
+    super::map::check_sections(&meta, storage.bytes().len()).map_err(|message| {
+        CapmapError::BadHeader {
+            path: path.to_path_buf(),
+            message,
+        }
+    })?;
     let grid = Grid::new(meta.grid, meta.bbox).map_err(|e| CapmapError::BadHeader {
         path: path.to_path_buf(),
         message: e.to_string(),
     })?;
-    let map = CapabilityMap::from_storage(meta, grid, Storage::Mapped { map: mm, offset }, path)?;
+    let map = CapabilityMap::from_storage(meta, grid, storage, path)?;
     let stored = map.stored_directions();
     let same = map
         .grid()

@@ -138,7 +138,7 @@ pub(crate) enum Storage {
 }
 
 impl Storage {
-    fn bytes(&self) -> &[u8] {
+    pub(crate) fn bytes(&self) -> &[u8] {
         match self {
             Storage::Owned(v) => bytemuck::cast_slice(v),
             Storage::Mapped { map, offset } => &map[*offset..],
@@ -198,22 +198,78 @@ impl std::fmt::Debug for CapabilityMap {
     }
 }
 
-/// Sizes that determine the section lengths.
-fn expected_lens(meta: &MapMeta, voxels: usize) -> [usize; 9] {
+/// Sizes that determine the section lengths (None when they overflow).
+fn expected_lens(meta: &MapMeta, voxels: usize) -> Option<[usize; 9]> {
     let o = meta.grid.orientations();
-    let words = o.div_ceil(64);
-    let inv_words = voxels.div_ceil(64);
-    [
-        meta.bbox.count() * 4,
-        voxels * 4,
-        voxels * 4,
-        voxels * words * 8,
+    let m = |a: usize, b: usize| a.checked_mul(b);
+    let count = meta
+        .bbox
+        .dims
+        .iter()
+        .try_fold(1usize, |a, &d| m(a, d as usize))?;
+    Some([
+        m(count, 4)?,
+        m(voxels, 4)?,
+        m(voxels, 4)?,
+        m(m(voxels, o.div_ceil(64))?, 8)?,
         (meta.reachable_bins as usize).div_ceil(4),
-        voxels * super::map::REP_FACES * meta.dof * 2,
-        o * inv_words * 8,
-        o * 4 * 4,
-        meta.grid.directions as usize * 3 * 8,
-    ]
+        m(m(m(voxels, super::map::REP_FACES)?, meta.dof)?, 2)?,
+        m(m(o, voxels.div_ceil(64))?, 8)?,
+        m(o, 16)?,
+        m(meta.grid.directions as usize, 24)?,
+    ])
+}
+
+/// The section table of `meta` checked against a payload of `payload` bytes: names, alignment,
+/// bounds and the lengths the header implies (before anything is sized by the header).
+pub(crate) fn check_sections(meta: &MapMeta, payload: usize) -> Result<(Ranges, usize), String> {
+    if meta.sections.len() != SECTION_NAMES.len() {
+        return Err(format!(
+            "{} sections, expected {}",
+            meta.sections.len(),
+            SECTION_NAMES.len()
+        ));
+    }
+    if meta.joint_lower.len() != meta.dof || meta.joint_upper.len() != meta.dof {
+        return Err("joint limits do not match the dof".into());
+    }
+    let coords_len = meta.sections[1].len as usize;
+    if !coords_len.is_multiple_of(4) {
+        return Err("voxel_coords section has a bad length".into());
+    }
+    let voxels = coords_len / 4;
+    let want = expected_lens(meta, voxels).ok_or("the header's sizes overflow")?;
+    let mut ranges = Vec::new();
+    for (i, (s, name)) in meta.sections.iter().zip(SECTION_NAMES).enumerate() {
+        if s.name != name {
+            return Err(format!("section {i} is '{}', expected '{name}'", s.name));
+        }
+        let (o, l) = (s.offset as usize, s.len as usize);
+        if o % 8 != 0 || o.checked_add(l).is_none_or(|e| e > payload) {
+            return Err(format!(
+                "section '{name}' [{o}, +{l}) is misaligned or outside the payload"
+            ));
+        }
+        if l != want[i] {
+            return Err(format!(
+                "section '{name}' has {l} bytes, expected {}",
+                want[i]
+            ));
+        }
+        ranges.push(o..o + l);
+    }
+    let r = Ranges {
+        voxel_index: ranges[0].clone(),
+        voxel_coords: ranges[1].clone(),
+        voxel_counts: ranges[2].clone(),
+        voxel_bits: ranges[3].clone(),
+        bin_counts: ranges[4].clone(),
+        reps: ranges[5].clone(),
+        inverse_bits: ranges[6].clone(),
+        inverse_rot: ranges[7].clone(),
+        directions: ranges[8].clone(),
+    };
+    Ok((r, voxels))
 }
 
 /// Each voxel's first rank (the prefix sum of its bits' popcounts; voxels + 1 entries, truncated to
@@ -306,56 +362,7 @@ impl CapabilityMap {
             path: path.to_path_buf(),
             message,
         };
-        let payload = storage.bytes().len();
-        if meta.sections.len() != SECTION_NAMES.len() {
-            return Err(bad(format!(
-                "{} sections, expected {}",
-                meta.sections.len(),
-                SECTION_NAMES.len()
-            )));
-        }
-        if meta.joint_lower.len() != meta.dof || meta.joint_upper.len() != meta.dof {
-            return Err(bad("joint limits do not match the dof".into()));
-        }
-        let coords_len = meta.sections[1].len as usize;
-        if !coords_len.is_multiple_of(4) {
-            return Err(bad("voxel_coords section has a bad length".into()));
-        }
-        let voxels = coords_len / 4;
-        let want = expected_lens(&meta, voxels);
-        let mut ranges = Vec::new();
-        for (i, (s, name)) in meta.sections.iter().zip(SECTION_NAMES).enumerate() {
-            if s.name != name {
-                return Err(bad(format!(
-                    "section {i} is '{}', expected '{name}'",
-                    s.name
-                )));
-            }
-            let (o, l) = (s.offset as usize, s.len as usize);
-            if o % 8 != 0 || o.checked_add(l).is_none_or(|e| e > payload) {
-                return Err(bad(format!(
-                    "section '{name}' [{o}, +{l}) is misaligned or outside the payload"
-                )));
-            }
-            if l != want[i] {
-                return Err(bad(format!(
-                    "section '{name}' has {l} bytes, expected {}",
-                    want[i]
-                )));
-            }
-            ranges.push(o..o + l);
-        }
-        let r = Ranges {
-            voxel_index: ranges[0].clone(),
-            voxel_coords: ranges[1].clone(),
-            voxel_counts: ranges[2].clone(),
-            voxel_bits: ranges[3].clone(),
-            bin_counts: ranges[4].clone(),
-            reps: ranges[5].clone(),
-            inverse_bits: ranges[6].clone(),
-            inverse_rot: ranges[7].clone(),
-            directions: ranges[8].clone(),
-        };
+        let (r, voxels) = check_sections(&meta, storage.bytes().len()).map_err(bad)?;
         let words = meta.grid.orientations().div_ceil(64);
         let mut map = CapabilityMap {
             meta,
@@ -393,6 +400,7 @@ impl CapabilityMap {
         {
             return Err(bad("voxel_index points past the compact voxels".into()));
         }
+        super::consistency::check_bits(&map).map_err(bad)?;
         Ok(map)
     }
 

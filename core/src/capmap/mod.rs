@@ -18,6 +18,7 @@ mod boxik;
 pub mod build;
 pub mod cache;
 pub mod compare;
+mod consistency;
 pub mod direction;
 pub mod file;
 pub mod grid;

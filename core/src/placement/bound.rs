@@ -96,7 +96,7 @@ impl BoundOptions {
 
     /// Options from YAML (or JSON), checked.
     pub fn from_yaml(text: &str) -> Result<BoundOptions, PlacementError> {
-        let o: BoundOptions = serde_yaml::from_str(text)
+        let o: BoundOptions = crate::yaml::from_str(text)
             .map_err(|e| PlacementError::options("config", e.to_string()))?;
         o.validate()?;
         Ok(o)

@@ -165,7 +165,7 @@ impl Default for PlanOptions {
 impl PlanOptions {
     /// Options from YAML (or JSON); unknown fields are refused.
     pub fn from_yaml(text: &str) -> Result<PlanOptions, PlacementError> {
-        serde_yaml::from_str(text).map_err(|e| PlacementError::options("config", e.to_string()))
+        crate::yaml::from_str(text).map_err(|e| PlacementError::options("config", e.to_string()))
     }
 }
 

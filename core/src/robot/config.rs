@@ -81,7 +81,7 @@ impl RobotConfig {
             path: path.to_path_buf(),
             message,
         };
-        let cfg: RobotConfig = serde_yaml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let cfg: RobotConfig = crate::yaml::from_str(text).map_err(|e| err(e.to_string()))?;
         for side in Side::BOTH {
             let Some(arm) = cfg.arms.get(&side) else {
                 return Err(err(format!("arms.{side} is missing")));

@@ -152,6 +152,28 @@ pub(crate) fn finite3(field: &str, v: [f64; 3]) -> Result<Vector3<f64>, TaskErro
     }
 }
 
+/// [`finite3`] within the physical length bound ([`crate::robot::limits::MAX_LENGTH`], m).
+pub(crate) fn length3(field: &str, v: [f64; 3]) -> Result<Vector3<f64>, TaskError> {
+    let p = finite3(field, v)?;
+    for x in v {
+        length(field, x)?;
+    }
+    Ok(p)
+}
+
+/// A length (m): finite and within [`crate::robot::limits::MAX_LENGTH`].
+pub(crate) fn length(field: &str, x: f64) -> Result<f64, TaskError> {
+    use crate::robot::limits::{within, MAX_LENGTH};
+    if within(x, MAX_LENGTH) {
+        Ok(x)
+    } else {
+        Err(TaskError::param(
+            field,
+            format!("{x:?} is not a number within ±{MAX_LENGTH} m"),
+        ))
+    }
+}
+
 /// Two unit vectors `(m1, m2)` completing the unit vector `d` to a right-handed basis `(d, m1, m2)`.
 ///
 /// `m1` is the projection of the frame's z axis on the plane normal to `d` (of its x axis when `d` is

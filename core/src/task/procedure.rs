@@ -20,7 +20,7 @@
 use super::cone::Cone;
 use super::table::{BodySolid, Solid, Table, TableTop};
 use super::tool::{resolve_tool, Tool};
-use super::{config_dir, finite, finite3, TaskError};
+use super::{config_dir, finite, finite3, length, length3, TaskError};
 use crate::robot::Side;
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Deserialize;
@@ -364,7 +364,7 @@ impl Procedure {
     /// Parse a procedure YAML text; `path` names it in messages and anchors relative tool paths.
     /// Tools are resolved with [`resolve_tool`] and read from disk.
     pub fn from_yaml(text: &str, path: &Path) -> Result<Procedure, TaskError> {
-        let file: ProcedureFile = serde_yaml::from_str(text).map_err(|e| TaskError::Yaml {
+        let file: ProcedureFile = crate::yaml::from_str(text).map_err(|e| TaskError::Yaml {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;
@@ -449,6 +449,9 @@ fn fill_open_slots(ports: &mut [Port]) -> Result<(), TaskError> {
 
 /// Humanoid indices must be below this.
 pub const MAX_HUMANOIDS: usize = 64;
+
+/// Largest floor coordinate of a room (m): its base grids stay within what a plan can search.
+pub const MAX_ROOM: f64 = 50.0;
 
 fn check_ids_and_assignment(ports: &[Port]) -> Result<(), TaskError> {
     let mut ids: Vec<usize> = ports.iter().map(|p| p.id).collect();
@@ -783,8 +786,15 @@ impl SolidFile {
 
 /// Check the `room:` section against the table.
 fn check_room(room: Room, table: &Table) -> Result<Room, TaskError> {
-    interval("x", room.x)?;
-    interval("y", room.y)?;
+    for (field, [lo, hi]) in [("x", room.x), ("y", room.y)] {
+        interval(field, [lo, hi])?;
+        if lo.abs().max(hi.abs()) > MAX_ROOM {
+            return Err(TaskError::param(
+                field,
+                format!("[{lo}, {hi}] m leaves the bound of ±{MAX_ROOM} m"),
+            ));
+        }
+    }
     let h = room.heading_tolerance_deg;
     if !(h.is_finite() && h > 0.0 && h <= 180.0) {
         return Err(TaskError::param(
@@ -826,7 +836,7 @@ impl PortFile {
                 ));
             }
         }
-        let rcm = finite3("rcm", self.rcm)?;
+        let rcm = length3("rcm", self.rcm)?;
         if table.top_contains(&rcm) {
             return Err(TaskError::param(
                 "rcm",
@@ -841,8 +851,8 @@ impl PortFile {
         }
         let c = &self.cone;
         let axis = match (c.axis, c.aim) {
-            (Some(axis), None) => finite3("cone.axis", axis)?,
-            (None, Some(aim)) => finite3("cone.aim", aim)? - rcm,
+            (Some(axis), None) => length3("cone.axis", axis)?,
+            (None, Some(aim)) => length3("cone.aim", aim)? - rcm,
             _ => return Err(TaskError::param("cone", "give exactly one of axis, aim")),
         };
         let span = finite("cone.span_deg", c.span_deg)?.to_radians();
@@ -850,8 +860,8 @@ impl PortFile {
             rcm,
             axis,
             span,
-            finite("cone.r_min", c.r_min)?,
-            finite("cone.r_max", c.r_max)?,
+            length("cone.r_min", c.r_min)?,
+            length("cone.r_max", c.r_max)?,
         )
         .map_err(|e| match e {
             TaskError::Param { field, message } => {

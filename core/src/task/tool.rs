@@ -171,7 +171,7 @@ impl Tool {
 
     /// Parse and check a tool YAML text; `path` is only used in messages.
     pub fn from_yaml(text: &str, path: &Path) -> Result<Tool, TaskError> {
-        let file: ToolFile = serde_yaml::from_str(text).map_err(|e| TaskError::Yaml {
+        let file: ToolFile = crate::yaml::from_str(text).map_err(|e| TaskError::Yaml {
             path: path.to_path_buf(),
             message: e.to_string(),
         })?;

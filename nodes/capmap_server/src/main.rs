@@ -14,122 +14,34 @@
 //!   robot.yaml, no rotation). Requests above `query.max_poses` poses are refused with the limit named.
 
 use nalgebra::{Isometry3, Translation3, Vector3};
-use ros2_client::ParameterValue as V;
 use sha2::{Digest, Sha256};
 use std::cell::RefCell;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use trocar::capmap::cache::{load_or_build, CacheOutcome};
-use trocar::capmap::{BuildEvent, BuildOptions, CapabilityMap, MirroredMap};
+use trocar::capmap::{BuildEvent, MirroredMap};
 use trocar::robot::{resolve_robot, Robot, Side};
+use trocar_capmap_server::{answer, config, specs, Config, Served, State};
 use trocar_msgs::{
     builtin_interfaces::Time,
     geometry_msgs::{Point, Pose, Quaternion, Transform, TransformStamped, Vector3 as MVector3},
     msg::{CapabilityMapList, CapabilityMapMetadata},
     qos,
-    srv::{QueryReachability, QueryReachabilityRequest, QueryReachabilityResponse},
+    srv::QueryReachability,
     std_msgs::{ColorRGBA, Header},
     tf2_msgs::TFMessage,
     visualization_msgs::{Marker, MarkerArray},
     NodeExt,
 };
-use trocar_node::convert::iso_from_pose;
-use trocar_node::map_params;
-use trocar_node::params::ParamSpec;
 use trocar_node::runtime::BoxError;
 use trocar_node::{Logger, RosNode};
 
 const NODE: &str = "capmap_server";
 
-fn specs() -> Vec<ParamSpec> {
-    let mut specs = vec![
-        ParamSpec::new(
-            "robots",
-            V::StringArray(vec!["g1".into()]),
-            "robots to serve (robots/<name>)",
-        ),
-        ParamSpec::new("markers.enabled", V::Boolean(true), "publish ~/markers"),
-        ParamSpec::new(
-            "markers.max_points",
-            V::Integer(4500),
-            "voxels per MarkerArray message (40 B each: 4500 = 180 kB)",
-        ),
-        ParamSpec::new(
-            "markers.max_messages",
-            V::Integer(48),
-            "MarkerArray messages in all (latched history depth); maps are decimated to fit",
-        ),
-        ParamSpec::new("markers.alpha", V::Double(0.5), "marker opacity"),
-        ParamSpec::new(
-            "query.max_poses",
-            V::Integer(20_000),
-            "largest query (request 56 B/pose, response 9 B/pose: 20000 = 1.1 MB in, 180 kB out)",
-        ),
-    ];
-    specs.extend(map_params::specs(0));
-    specs
-}
-
-/// One robot's map once loaded.
-struct Served {
-    robot: Arc<Robot>,
-    map: Arc<CapabilityMap>,
-    file_hash: String,
-    loaded: Time,
-    /// (ee_from_t0)⁻¹ of the default mount.
-    t0_to_ee: Isometry3<f64>,
-}
-
-enum State {
-    Loading(Arc<AtomicU64>),
-    Ready(Served),
-    Failed(String),
-}
-
 enum LoaderMsg {
     Ready(String, Served),
     Failed(String, String),
-}
-
-struct Config {
-    robots: Vec<String>,
-    opts: BuildOptions,
-    cache: PathBuf,
-    markers: bool,
-    max_points: usize,
-    max_messages: usize,
-    alpha: f32,
-    max_poses: usize,
-}
-
-fn config(n: &RosNode) -> Result<Config, BoxError> {
-    let p = &n.params;
-    let (opts, cache) = map_params::read(p)?;
-    let robots = p.strings("robots");
-    if robots.is_empty() {
-        return Err("parameter 'robots' is empty: name at least one robot".into());
-    }
-    let max_points = p.u64("markers.max_points")? as usize;
-    let max_messages = p.u64("markers.max_messages")? as usize;
-    if max_points == 0 || max_messages < 2 * robots.len() {
-        return Err(format!(
-            "markers.max_points must be > 0 and markers.max_messages >= 2 per robot ({})",
-            2 * robots.len()
-        )
-        .into());
-    }
-    Ok(Config {
-        robots,
-        opts,
-        cache,
-        markers: p.bool("markers.enabled"),
-        max_points,
-        max_messages,
-        alpha: p.f64("markers.alpha") as f32,
-        max_poses: p.u64("query.max_poses")? as usize,
-    })
 }
 
 /// Load or build one robot's left map (worker thread).
@@ -292,107 +204,13 @@ fn markers(s: &Served, side: Side, cfg: &Config, budget: usize) -> Vec<MarkerArr
         .collect()
 }
 
-fn refuse(message: String) -> QueryReachabilityResponse {
-    QueryReachabilityResponse {
-        success: false,
-        message,
-        ..Default::default()
-    }
-}
-
-fn answer(
-    states: &BTreeMap<String, State>,
-    req: &QueryReachabilityRequest,
-    max_poses: usize,
-) -> QueryReachabilityResponse {
-    let served: Vec<&str> = states.keys().map(String::as_str).collect();
-    let s = match states.get(&req.robot) {
-        None => {
-            return refuse(format!(
-                "unknown robot '{}': this server serves {} (parameter 'robots')",
-                req.robot,
-                served.join(", ")
-            ))
-        }
-        Some(State::Loading(p)) => {
-            return refuse(format!(
-                "the capability map of '{}' is still loading ({} samples so far); retry shortly",
-                req.robot,
-                p.load(Ordering::Relaxed)
-            ))
-        }
-        Some(State::Failed(e)) => {
-            return refuse(format!(
-                "the capability map of '{}' is unavailable: {e}",
-                req.robot
-            ))
-        }
-        Some(State::Ready(s)) => s,
-    };
-    let side = match req.arm.as_str() {
-        "left" => Side::Left,
-        "right" => Side::Right,
-        other => return refuse(format!("unknown arm '{other}' (left or right)")),
-    };
-    let base = &s.robot.config.base_frame;
-    let frame = &req.poses.header.frame_id;
-    let prefixed = format!("{}/{base}", req.robot);
-    if frame != base && *frame != prefixed {
-        return refuse(format!(
-            "unknown frame '{frame}': poses must be in the base frame of '{}' ('{base}' or '{prefixed}'); \
-             transform them first",
-            req.robot
-        ));
-    }
-    let poses = &req.poses.poses;
-    if poses.is_empty() {
-        return refuse("poses is empty: nothing to look up".into());
-    }
-    if poses.len() > max_poses {
-        return refuse(format!(
-            "{} poses exceed the limit of {max_poses} per request (parameter query.max_poses; \
-             requests use 56 B and responses 9 B per pose): split the request",
-            poses.len()
-        ));
-    }
-    let map = &s.map;
-    let orientations = map.grid().orientations() as f32;
-    let mut out = QueryReachabilityResponse {
-        success: true,
-        message: String::new(),
-        reachable: Vec::with_capacity(poses.len()),
-        score: Vec::with_capacity(poses.len()),
-        count: Vec::with_capacity(poses.len()),
-    };
-    for (i, p) in poses.iter().enumerate() {
-        let t0 = match iso_from_pose(p) {
-            Ok(t) => t,
-            Err(e) => return refuse(format!("poses[{i}]: {e}")),
-        };
-        let ee = t0 * s.t0_to_ee;
-        let l = if side == map.arm() {
-            map.lookup(&ee)
-        } else {
-            MirroredMap::new(map).lookup(&ee).stored
-        };
-        let score = l
-            .bin
-            .and_then(|b| map.compact_id(b.voxel))
-            .map_or(0.0, |c| map.voxel_orientations(c) as f32 / orientations);
-        out.reachable.push(l.reachable());
-        out.score.push(score);
-        out.count.push(l.count.into());
-    }
-    out
-}
-
 fn main() {
     trocar_node::runtime::main_with(NODE, run);
 }
 
 fn run() -> Result<(), BoxError> {
     let mut ros = RosNode::start(NODE, &specs())?;
-    let cfg = Arc::new(config(&ros)?);
+    let cfg = Arc::new(config(&ros.params)?);
     let log = ros.log.clone();
     let latched = qos::latched(1);
     let metadata_pub = ros

@@ -191,6 +191,18 @@ fn key_matches(key: &str, fqn: &str, name: &str) -> bool {
             .is_some_and(|k| k == name || fqn.ends_with(&format!("/{k}")))
 }
 
+/// Largest params file read (bytes).
+pub const MAX_PARAMS_FILE_BYTES: u64 = 1 << 20;
+
+/// A params file's text, at most [`MAX_PARAMS_FILE_BYTES`] (an endless file such as `/dev/zero` is
+/// refused, not read to the end).
+pub fn read_params_file(path: &Path) -> Result<String, ParamError> {
+    let bytes = trocar::robot::limits::read_bounded(path, MAX_PARAMS_FILE_BYTES)
+        .map_err(|e| ParamError(format!("cannot read params file: {e}")))?;
+    String::from_utf8(bytes)
+        .map_err(|e| ParamError(format!("params file {} is not UTF-8: {e}", path.display())))
+}
+
 /// The `(name, value)` pairs a params YAML text sets for node `fqn`.
 pub fn file_values(
     text: &str,
@@ -198,7 +210,7 @@ pub fn file_values(
     fqn: &str,
     name: &str,
 ) -> Result<Vec<(String, Value)>, ParamError> {
-    let doc: Value = serde_yaml::from_str(text)
+    let doc: Value = trocar::yaml::from_str(text)
         .map_err(|e| ParamError(format!("{}: invalid YAML: {e}", path.display())))?;
     let Value::Mapping(top) = doc else {
         return Err(ParamError(format!(
@@ -256,16 +268,14 @@ impl Params {
             Ok::<(), ParamError>(())
         };
         for path in &args.params_files {
-            let text = std::fs::read_to_string(path).map_err(|e| {
-                ParamError(format!("cannot read params file {}: {e}", path.display()))
-            })?;
+            let text = read_params_file(path)?;
             for (pname, v) in file_values(&text, path, fqn, name)? {
                 set(&pname, &v, &path.display().to_string(), &mut warnings)?;
             }
         }
         for (pname, text) in &args.params {
             let v: Value =
-                serde_yaml::from_str(text).unwrap_or_else(|_| Value::String(text.clone()));
+                trocar::yaml::from_str(text).unwrap_or_else(|_| Value::String(text.clone()));
             set(pname, &v, "-p", &mut warnings)?;
         }
         Ok((Params { values, sources }, warnings))
@@ -403,5 +413,20 @@ mod tests {
         assert!(key_matches("/**/b", "/a/b", "b"));
         assert!(!key_matches("/c/b", "/a/b", "b"));
         assert!(!key_matches("c", "/a/b", "b"));
+    }
+
+    /// An endless params file (`--params-file /dev/zero`) is refused, not read until memory runs
+    /// out.
+    #[test]
+    fn endless_and_deeply_nested_params_files_are_refused() {
+        let e = read_params_file(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("larger than 1048576 bytes"), "{e}");
+        let deep = "a: ".to_string() + &"[".repeat(100_000);
+        let e = file_values(&deep, Path::new("p.yaml"), "/n", "n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("collections nested deeper than 64"), "{e}");
     }
 }

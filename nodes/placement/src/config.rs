@@ -6,11 +6,10 @@ use std::time::Duration;
 use trocar::capmap::BuildOptions;
 use trocar::placement::method::{Method, PlanOptions};
 use trocar_node::map_params;
-use trocar_node::params::ParamSpec;
+use trocar_node::params::{ParamSpec, Params};
 use trocar_node::runtime::BoxError;
-use trocar_node::RosNode;
 
-pub(crate) fn specs() -> Vec<ParamSpec> {
+pub fn specs() -> Vec<ParamSpec> {
     let mut specs = vec![
         ParamSpec::new(
             "method",
@@ -57,25 +56,26 @@ pub(crate) fn specs() -> Vec<ParamSpec> {
     specs
 }
 
-pub(crate) struct Config {
-    pub(crate) method: Method,
-    pub(crate) eval_samples: usize,
-    pub(crate) max_targets: usize,
-    pub(crate) plan: PlanOptions,
-    pub(crate) build: BuildOptions,
-    pub(crate) cache: PathBuf,
-    pub(crate) record: bool,
-    pub(crate) bag_dir: PathBuf,
-    pub(crate) feedback_wait: Duration,
+pub struct Config {
+    pub method: Method,
+    pub eval_samples: usize,
+    pub max_targets: usize,
+    pub plan: PlanOptions,
+    pub build: BuildOptions,
+    pub cache: PathBuf,
+    pub record: bool,
+    pub bag_dir: PathBuf,
+    pub feedback_wait: Duration,
 }
 
-pub(crate) fn config(n: &RosNode) -> Result<(Config, Duration), BoxError> {
-    let p = &n.params;
+/// The configuration from the node's parameters, and how long results are kept.
+pub fn config(p: &Params) -> Result<(Config, Duration), BoxError> {
     let method: Method = p.string("method").parse()?;
     let plan = match p.string("plan.options_file") {
         f if f.is_empty() => PlanOptions::default(),
         f => PlanOptions::from_yaml(
-            &std::fs::read_to_string(&f).map_err(|e| format!("plan.options_file {f}: {e}"))?,
+            &trocar_node::params::read_params_file(std::path::Path::new(&f))
+                .map_err(|e| format!("plan.options_file {f}: {e}"))?,
         )
         .map_err(|e| format!("plan.options_file {f}: {e}"))?,
     };

@@ -176,7 +176,7 @@ fn write_joint(out: &mut String, prefix: &str, j: &Joint) {
 
 /// The URDF of `robot` with every link and joint prefixed `<prefix>/`, and the links
 /// `<prefix>/<side>_ee` (see the module docs).
-pub(crate) fn robot_description(robot: &Robot, prefix: &str) -> String {
+pub fn robot_description(robot: &Robot, prefix: &str) -> String {
     let urdf = &robot.tree.robot;
     let mut out = String::with_capacity(64 * 1024);
     let _ = writeln!(out, "<?xml version=\"1.0\"?>");
@@ -224,12 +224,7 @@ pub(crate) fn robot_description(robot: &Robot, prefix: &str) -> String {
 /// Every moving joint of `robot` (revolute, continuous, prismatic; mimic joints are computed by
 /// robot_state_publisher) named `<prefix>/<joint>`: the arms at `arms` (left, right; in the order of
 /// `robot.yaml`'s `arms.<side>.joints`), every other joint at its locked value.
-pub(crate) fn joint_states(
-    robot: &Robot,
-    prefix: &str,
-    arms: [&[f64]; 2],
-    stamp: Time,
-) -> JointState {
+pub fn joint_states(robot: &Robot, prefix: &str, arms: [&[f64]; 2], stamp: Time) -> JointState {
     let mut js = JointState {
         header: Header::new(stamp, ""),
         ..Default::default()

@@ -7,7 +7,9 @@ use crate::config::Config;
 use crate::stop::Stop;
 use nalgebra::{Point3, Vector3};
 use trocar::placement::method::Method;
-use trocar::placement::targets::{Target, TaskTargets};
+use trocar::placement::targets::{
+    ConeTargets, Target, TargetGenerator, TaskTargets, OPTIMIZATION_SALT,
+};
 use trocar::robot::Side;
 use trocar::task::procedure::{list_procedures, Procedure};
 use trocar::task::rcm::{rcm_candidates, RcmOptions};
@@ -16,17 +18,17 @@ use trocar_msgs::msg::PortSpec;
 use trocar_node::convert::{iso_from_pose, vector_from_point};
 
 /// A checked goal.
-pub(crate) struct Checked {
-    pub(crate) procedure: Procedure,
+pub struct Checked {
+    pub procedure: Procedure,
     /// `<robot>_<i>` per humanoid.
-    pub(crate) names: Vec<String>,
-    pub(crate) method: Method,
+    pub names: Vec<String>,
+    pub method: Method,
     /// IK-verified targets per port.
-    pub(crate) n: usize,
+    pub n: usize,
 }
 
 /// Only names: a goal must not make the node read arbitrary files.
-pub(crate) fn plain_name(field: &str, s: &str) -> Result<(), Stop> {
+pub fn plain_name(field: &str, s: &str) -> Result<(), Stop> {
     if s.is_empty() || s.contains('/') || s.contains('\\') || s.contains("..") {
         Err(Stop::bad(format!("{field}: '{s}' is not a name")))
     } else {
@@ -34,12 +36,12 @@ pub(crate) fn plain_name(field: &str, s: &str) -> Result<(), Stop> {
     }
 }
 
-pub(crate) fn humanoid_name(robot: &str, h: usize) -> String {
+pub fn humanoid_name(robot: &str, h: usize) -> String {
     format!("{robot}_{h}")
 }
 
 /// Check the goal's scalar fields, load its procedure and apply its `ports` (no robot is loaded).
-pub(crate) fn check(g: &PlanPlacementGoal, cfg: &Config) -> Result<Checked, Stop> {
+pub fn check(g: &PlanPlacementGoal, cfg: &Config) -> Result<Checked, Stop> {
     if g.procedure.is_empty() {
         return Err(Stop::bad(format!(
             "procedure: empty; name one of {} (it gives the table, patient, room and ports)",
@@ -256,7 +258,7 @@ fn check_open_slots(procedure: &Procedure, specs: &[PortSpec], method: Method) -
 
 /// Replace sampled targets by the goal's explicit ones (world frame at the default table height;
 /// `rcm` is the port's RCM for them); the fields were checked by [`check`].
-pub(crate) fn apply_tip_targets(
+pub fn apply_tip_targets(
     specs: &[PortSpec],
     procedure: &Procedure,
     opt: &mut TaskTargets,
@@ -295,4 +297,21 @@ pub(crate) fn apply_tip_targets(
         }
     }
     Ok(())
+}
+
+/// The optimisation and evaluation targets of a checked goal.
+pub fn targets(
+    g: &PlanPlacementGoal,
+    c: &Checked,
+    opt_n: usize,
+) -> Result<(TaskTargets, TaskTargets), Stop> {
+    let gen = ConeTargets::default();
+    let sample = |n, seed| {
+        gen.generate(&c.procedure, n, seed)
+            .map_err(|e| Stop::bad(format!("procedure: {e}")))
+    };
+    let mut eval = sample(c.n, g.seed)?;
+    let mut opt = sample(opt_n, g.seed ^ OPTIMIZATION_SALT)?;
+    apply_tip_targets(&g.ports, &c.procedure, &mut opt, &mut eval, opt_n)?;
+    Ok((opt, eval))
 }

@@ -22,16 +22,13 @@
 //! Every successful plan is latched on `~/placements/<humanoid>` (`trocar_msgs/HumanoidPlacement`),
 //! `<humanoid>/base_pose` (`geometry_msgs/PoseStamped` in `world`), `/tf_static` (the tree of
 //! [`outputs`]), and for RViz `<humanoid>/robot_description` and `<humanoid>/joint_states`
-//! ([`description`]) and `~/scene` ([`scene`]). Every run is recorded as a rosbag2 bag (MCAP) under `bag_dir`: the goal, the
+//! ([`description`](trocar_placement_node::description)) and `~/scene` ([`scene`](trocar_placement_node::scene)). Every run is recorded as a rosbag2 bag (MCAP) under `bag_dir`: the goal, the
 //! targets used (`PortTargets` per port), the feedback, the result, the placements and the transforms.
 
-mod config;
-mod description;
-mod goal;
-mod outputs;
-mod scene;
-mod stop;
 mod worker;
+
+// The goal checks and outputs are the library (so they can be tested and fuzzed without DDS).
+use trocar_placement_node::{config, goal, outputs, stop};
 
 use ros2_client::action::{ActionServerQosPolicies, GoalEndStatus, GoalId};
 use std::collections::BTreeMap;
@@ -305,7 +302,7 @@ fn spawn_worker(
 
 fn run() -> Result<(), BoxError> {
     let mut ros = RosNode::start(NODE, &config::specs())?;
-    let (cfg, result_timeout) = config::config(&ros)?;
+    let (cfg, result_timeout) = config::config(&ros.params)?;
     let log = ros.log.clone();
     let topics = topics(&ros)?;
     let action_server = ros.node.ros_action_server::<PlanPlacement>(

@@ -37,36 +37,36 @@ use trocar_msgs::{
 use trocar_node::convert::{point_from_vector, pose_from_iso, transform_from_iso};
 
 /// What a plan publishes.
-pub(crate) struct Outputs {
-    pub(crate) placements: Vec<HumanoidPlacement>,
+pub struct Outputs {
+    pub placements: Vec<HumanoidPlacement>,
     /// `world_from_table` at the planned height.
-    pub(crate) table: PoseStamped,
-    pub(crate) tf: TFMessage,
+    pub table: PoseStamped,
+    pub tf: TFMessage,
     /// Per humanoid, in the order of `placements`.
-    pub(crate) views: Vec<RobotView>,
-    pub(crate) scene: MarkerArray,
+    pub views: Vec<RobotView>,
+    pub scene: MarkerArray,
 }
 
 /// A humanoid for robot_state_publisher and RViz.
-pub(crate) struct RobotView {
+pub struct RobotView {
     /// `<h>/robot_description`: the prefixed URDF.
-    pub(crate) description: StringMsg,
+    pub description: StringMsg,
     /// `<h>/joint_states`: the posture of `HumanoidPlacement.left_joints` / `right_joints`.
-    pub(crate) joint_states: JointState,
+    pub joint_states: JointState,
 }
 
 /// What the messages are built from.
-pub(crate) struct Plan<'a> {
-    pub(crate) placement: &'a Placement,
-    pub(crate) robots: &'a [&'a RobotModel],
-    pub(crate) procedure: &'a Procedure,
+pub struct Plan<'a> {
+    pub placement: &'a Placement,
+    pub robots: &'a [&'a RobotModel],
+    pub procedure: &'a Procedure,
     /// The evaluation targets (RCMs at `h0`; the targets of the representative solutions).
-    pub(crate) eval: &'a TaskTargets,
+    pub eval: &'a TaskTargets,
     /// IK-verified reach per port (only the ports verified so far when canceled).
-    pub(crate) reach: &'a [Reach],
+    pub reach: &'a [Reach],
     /// Solve a representative IK solution per arm (false: the nominal configuration; a canceled
     /// goal answers at once).
-    pub(crate) solve: bool,
+    pub solve: bool,
 }
 
 fn transform(stamp: Time, parent: &str, child: String, t: &Isometry3<f64>) -> TransformStamped {
@@ -213,7 +213,7 @@ impl Plan<'_> {
     }
 
     /// The messages of the plan (see the module docs).
-    pub(crate) fn outputs(&self) -> Result<Outputs, String> {
+    pub fn outputs(&self) -> Result<Outputs, String> {
         let stamp = Time::now();
         let mut tf = TFMessage::default();
         let h = self.placement.table_height;

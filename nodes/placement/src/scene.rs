@@ -39,9 +39,9 @@ const CONE: ColorRGBA = ColorRGBA::new(0.2, 0.5, 0.95, 0.8);
 const SHAFT: ColorRGBA = ColorRGBA::new(0.1, 0.1, 0.1, 1.0);
 
 /// A tool shaft to draw: the frame of its tool base and its length.
-pub(crate) struct Shaft {
-    pub(crate) tool_base_frame: String,
-    pub(crate) length: f64,
+pub struct Shaft {
+    pub tool_base_frame: String,
+    pub length: f64,
 }
 
 /// Builds the markers of one message.
@@ -154,12 +154,7 @@ impl Scene {
 }
 
 /// The scene markers (see the module docs); `ports` are the ids placed on `/tf_static`.
-pub(crate) fn scene(
-    procedure: &Procedure,
-    ports: &[usize],
-    shafts: &[Shaft],
-    stamp: Time,
-) -> MarkerArray {
+pub fn scene(procedure: &Procedure, ports: &[usize], shafts: &[Shaft], stamp: Time) -> MarkerArray {
     let mut s = Scene {
         stamp,
         markers: vec![Marker {

@@ -4,7 +4,7 @@ use trocar::placement::PlacementError;
 use trocar_msgs::action::PlanPlacementResult as R;
 
 /// A goal's early end: each carries the result code of `PlanPlacement.action`.
-pub(crate) enum Stop {
+pub enum Stop {
     /// The client canceled; the partial best when there is one.
     Canceled(Option<Box<crate::outputs::Outputs>>),
     /// Refused or failed: `code` (BAD_GOAL, INFEASIBLE, INTERNAL_ERROR) and the reason.
@@ -13,21 +13,21 @@ pub(crate) enum Stop {
 
 impl Stop {
     /// The goal is malformed; `message` starts with the field at fault.
-    pub(crate) fn bad(message: impl Into<String>) -> Stop {
+    pub fn bad(message: impl Into<String>) -> Stop {
         Stop::Ended {
             code: R::BAD_GOAL,
             message: message.into(),
         }
     }
 
-    pub(crate) fn infeasible(message: impl Into<String>) -> Stop {
+    pub fn infeasible(message: impl Into<String>) -> Stop {
         Stop::Ended {
             code: R::INFEASIBLE,
             message: message.into(),
         }
     }
 
-    pub(crate) fn internal(message: impl Into<String>) -> Stop {
+    pub fn internal(message: impl Into<String>) -> Stop {
         Stop::Ended {
             code: R::INTERNAL_ERROR,
             message: message.into(),
@@ -36,7 +36,7 @@ impl Stop {
 
     /// A planner error: what the node holds (robot models, capability maps, its placement options)
     /// is an internal error; what the goal asked for (its procedure and robots) is a bad goal.
-    pub(crate) fn of_plan(e: PlacementError) -> Stop {
+    pub fn of_plan(e: PlacementError) -> Stop {
         match e {
             PlacementError::Robot(_)
             | PlacementError::Capmap(_)
@@ -48,7 +48,7 @@ impl Stop {
 }
 
 /// A result without placements.
-pub(crate) fn result(code: u8, message: impl Into<String>) -> R {
+pub fn result(code: u8, message: impl Into<String>) -> R {
     R {
         code,
         success: code == R::SUCCESS,

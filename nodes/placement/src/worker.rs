@@ -2,7 +2,7 @@
 //! and the run's bag.
 
 use crate::config::Config;
-use crate::goal::{apply_tip_targets, check, plain_name, Checked};
+use crate::goal::{check, plain_name, targets, Checked};
 use crate::outputs::{Outputs, Plan};
 use crate::stop::{result, Stop};
 use ros2_client::action::{GoalEndStatus, GoalId};
@@ -17,7 +17,7 @@ use trocar::capmap::BuildEvent;
 use trocar::placement::evaluate::{evaluate_placement, EvalOptions, IkEvaluator, PortReach};
 use trocar::placement::every_port::WarmStart;
 use trocar::placement::method::{plan, Method, Placement, Problem, Status};
-use trocar::placement::targets::{ConeTargets, TargetGenerator, TaskTargets, OPTIMIZATION_SALT};
+use trocar::placement::targets::TaskTargets;
 use trocar::placement::RobotModel;
 use trocar::robot::{resolve_robot, Robot, Side};
 use trocar_msgs::{
@@ -182,23 +182,6 @@ fn mean(v: &[f64]) -> f64 {
     } else {
         v.iter().sum::<f64>() / v.len() as f64
     }
-}
-
-/// The optimisation and evaluation targets of a checked goal.
-fn targets(
-    g: &PlanPlacementGoal,
-    c: &Checked,
-    opt_n: usize,
-) -> Result<(TaskTargets, TaskTargets), Stop> {
-    let gen = ConeTargets::default();
-    let sample = |n, seed| {
-        gen.generate(&c.procedure, n, seed)
-            .map_err(|e| Stop::bad(format!("procedure: {e}")))
-    };
-    let mut eval = sample(c.n, g.seed)?;
-    let mut opt = sample(opt_n, g.seed ^ OPTIMIZATION_SALT)?;
-    apply_tip_targets(&g.ports, &c.procedure, &mut opt, &mut eval, opt_n)?;
-    Ok((opt, eval))
 }
 
 /// Each goal robot with its map, loaded once per node.

@@ -1,0 +1,3 @@
+method: exact
+vote_targets: 16
+stance: { rule: contact }
