@@ -34,7 +34,9 @@ pub fn check_nesting(text: &str) -> Result<(), YamlError> {
             (Some(q), c) if c == q => quote = None,
             (Some(_), _) => {}
             // A quote opens a quoted scalar only where a scalar starts (not in "arm's").
-            (None, '\'' | '"') if matches!(prev, ' ' | '\t' | '\n' | '[' | '{' | ',' | ':' | '-') => {
+            (None, '\'' | '"')
+                if matches!(prev, ' ' | '\t' | '\n' | '[' | '{' | ',' | ':' | '-') =>
+            {
                 quote = Some(c);
             }
             (None, '#') if prev.is_whitespace() => comment = true,
@@ -86,8 +88,14 @@ mod tests {
         assert_eq!(check_nesting(&nested), Ok(()));
         // Found by fuzzing: an apostrophe inside a plain scalar does not open a quote.
         let apostrophe = "a: the arm's tip\nb: ".to_string() + &"{".repeat(100);
-        assert!(matches!(check_nesting(&apostrophe), Err(YamlError::TooDeep { line: 2, .. })));
+        assert!(matches!(
+            check_nesting(&apostrophe),
+            Err(YamlError::TooDeep { line: 2, .. })
+        ));
         let escaped = "a: \"\\\" [\"\nb: ".to_string() + &"[".repeat(100);
-        assert!(matches!(check_nesting(&escaped), Err(YamlError::TooDeep { line: 2, .. })));
+        assert!(matches!(
+            check_nesting(&escaped),
+            Err(YamlError::TooDeep { line: 2, .. })
+        ));
     }
 }

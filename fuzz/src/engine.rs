@@ -92,7 +92,7 @@ pub fn quiet_panics() {
         let msg = info
             .payload()
             .downcast_ref::<&str>()
-            .map(|s| s.to_string())
+            .map(ToString::to_string)
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_default();
         let at = info
@@ -119,7 +119,7 @@ pub fn run_one(t: &Target, input: &[u8]) -> Result<Outcome, Failure> {
             let message = if recorded.is_empty() {
                 payload
                     .downcast_ref::<&str>()
-                    .map(|s| s.to_string())
+                    .map(ToString::to_string)
                     .or_else(|| payload.downcast_ref::<String>().cloned())
                     .unwrap_or_else(|| "non-string panic".into())
             } else {
@@ -264,8 +264,8 @@ fn name_of(input: &[u8]) -> String {
     format!("{:016x}", h.finish())
 }
 
-fn save(dir: &Option<PathBuf>, sub: &str, input: &[u8]) -> Option<PathBuf> {
-    let d = dir.as_ref()?.join(sub);
+fn save(dir: Option<&PathBuf>, sub: &str, input: &[u8]) -> Option<PathBuf> {
+    let d = dir?.join(sub);
     std::fs::create_dir_all(&d).ok()?;
     let p = d.join(name_of(input));
     std::fs::write(&p, input).ok()?;
@@ -316,7 +316,7 @@ impl Run<'_> {
             Err(f) => {
                 // One report per panic site (its message up to the location).
                 if self.failed.insert(f.message.clone()) {
-                    let saved = save(&self.o.out, "failures", input);
+                    let saved = save(self.o.out.as_ref(), "failures", input);
                     eprintln!(
                         "trocar-fuzz: FAILURE {}: target {}: {} (input {})",
                         f.kind,
@@ -386,7 +386,7 @@ pub fn fuzz(t: &Target, o: &Options) -> Stats {
             t.max_len,
         );
         if run.exec(&c) {
-            save(&o.out, "queue", &c);
+            save(o.out.as_ref(), "queue", &c);
             run.corpus.push(c);
         }
     }

@@ -68,7 +68,7 @@ fn queries() -> Vec<QueryReachabilityRequest> {
         arm: arm.into(),
         poses: PoseArray {
             header: Header::new(Default::default(), frame),
-            poses: vec![pose.clone(); n],
+            poses: vec![pose; n],
         },
     };
     vec![
@@ -83,7 +83,7 @@ fn goals(targets: &[PortTargets]) -> Vec<PlanPlacementGoal> {
     let spec = |t: &PortTargets, humanoid: &str, arm: &str| PortSpec {
         id: t.port,
         tool: t.tool.clone(),
-        rcm: t.rcm.clone(),
+        rcm: t.rcm,
         humanoid: humanoid.into(),
         arm: arm.into(),
         tip_targets: t.tip_targets.clone(),

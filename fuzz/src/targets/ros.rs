@@ -6,6 +6,9 @@ use trocar_node::args::RosArgs;
 use trocar_node::names::Names;
 use trocar_node::params::{ParamSpec, Params};
 
+/// A node's configuration reader.
+type ReadConfig = fn(&Params) -> Result<(), String>;
+
 /// Separates the arguments (one per line) from the params file text in an input.
 pub const SEPARATOR: &str = "\n#--- params file ---\n";
 
@@ -33,7 +36,7 @@ pub fn ros_args(data: &[u8]) -> Outcome {
     }
     let args = RosArgs::parse(args).map_err(|e| e.to_string())?;
     let mut errors = Vec::new();
-    let nodes: [(&str, Vec<ParamSpec>, fn(&Params) -> Result<(), String>); 3] = [
+    let nodes: [(&str, Vec<ParamSpec>, ReadConfig); 3] = [
         ("capmap_server", trocar_capmap_server::specs(), |p| {
             trocar_capmap_server::config(p)
                 .map(|_| ())
@@ -63,12 +66,7 @@ pub fn ros_args(data: &[u8]) -> Outcome {
 }
 
 /// What `RosNode::start` does before DDS: names, parameters; then the node's own reading.
-fn start(
-    args: &RosArgs,
-    node: &str,
-    specs: &[ParamSpec],
-    read: fn(&Params) -> Result<(), String>,
-) -> Result<(), String> {
+fn start(args: &RosArgs, node: &str, specs: &[ParamSpec], read: ReadConfig) -> Result<(), String> {
     let name = args.resolved_node_name(node);
     let namespace = args.resolved_namespace(&name, "/");
     let names = Names::new(&namespace, &name, &args.remaps).map_err(|e| e.to_string())?;

@@ -60,7 +60,7 @@ pub fn tool(data: &[u8]) -> Outcome {
     std::hint::black_box((
         tool.shaft_end_depth(),
         tool.safe_tip_distance(),
-        tool.wrist().map(|w| w.reach()),
+        tool.wrist().map(trocar::task::tool::Wrist::reach),
     ));
     let rcm = Vector3::new(0.0, 0.0, 0.1);
     for (z, a) in [(0.0, 0.0), (-0.1, 0.3), (0.05, 2.0)] {

@@ -20,7 +20,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use trocar::capmap::cache::{load_or_build, CacheOutcome};
-use trocar::capmap::{BuildEvent, MirroredMap};
+use trocar::capmap::BuildEvent;
 use trocar::robot::{resolve_robot, Robot, Side};
 use trocar_capmap_server::{answer, config, specs, Config, Served, State};
 use trocar_msgs::{
