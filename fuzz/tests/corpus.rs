@@ -109,6 +109,16 @@ const EXPECTED: &[(&str, &str, &str)] = &[
         "inverse_bits hold",
     ),
     (
+        "capmap_header",
+        "fuzz-grid-before-sections",
+        "section 'voxel_bits' has 984 bytes",
+    ),
+    (
+        "robot_yaml",
+        "fuzz-apostrophe-then-deep-nesting",
+        "collections nested deeper than 64",
+    ),
+    (
         "procedure",
         "fuzz-cone-aim-1e300",
         "cone.aim: -1e300 is not a number within ±100 m",
