@@ -52,12 +52,12 @@ fn procedure_lengths_and_room_are_bounded() {
     );
     let e = chole_with("aim: [0.36, 0.08, 0.14]", "aim: [-1e300, 0.08, 0.14]");
     assert!(
-        e.contains("cone.aim: -1e300 is not a number within ±100 m"),
+        e.contains("cone.aim: -1e300 is not a finite number within ±100 m"),
         "{e}"
     );
     let e = chole_with("r_max: 0.2663", "r_max: 1e9");
     assert!(
-        e.contains("cone.r_max: 1000000000.0 is not a number within ±100 m"),
+        e.contains("cone.r_max: 1000000000.0 is not a finite number within ±100 m"),
         "{e}"
     );
 }

@@ -121,7 +121,7 @@ const EXPECTED: &[(&str, &str, &str)] = &[
     (
         "procedure",
         "fuzz-cone-aim-1e300",
-        "cone.aim: -1e300 is not a number within ±100 m",
+        "cone.aim: -1e300 is not a finite number within ±100 m",
     ),
     (
         "procedure",

@@ -169,7 +169,7 @@ pub(crate) fn length(field: &str, x: f64) -> Result<f64, TaskError> {
     } else {
         Err(TaskError::param(
             field,
-            format!("{x:?} is not a number within ±{MAX_LENGTH} m"),
+            format!("{x:?} is not a finite number within ±{MAX_LENGTH} m"),
         ))
     }
 }
